@@ -21,6 +21,8 @@ from greenscapes.sim.raycast import (
     RayGeometry,
     cast_rays,
     cast_rays_reference,
+    ray_sectors,
+    reach_table,
 )
 from greenscapes.sim.views import eye_level_rays, fisheye_rays, fisheye_theta, render_all, render_viewpoint
 from greenscapes.site.raster import conditioning_image
@@ -89,6 +91,38 @@ def test_kernel_equals_reference(seed: int) -> None:
     _assert_same(geom, origins, dirs)
     cls = cast_rays(geom, origins, dirs)[0]
     assert {SKY, VEGETATION, BUILDING, GROUND} <= set(cls.tolist())
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_reach_table_and_first_hit_keep_the_reference_result(seed: int) -> None:
+    """Rays from one origin (as the cameras cast them), cut by the reach table, and first-hit rays
+    give the reference's classes and instances (and, without first-hit, its transmittance)."""
+    rng = np.random.default_rng(100 + seed)
+    geom = _random_geometry(rng, 25)
+    k = 1500
+    origin = np.array([*rng.uniform(-15, 15, 2), rng.choice([0.3, 1.6, 6.0])])
+    dirs = _unit(rng.normal(size=(k, 3)))
+    dirs[:200, 2] = np.abs(dirs[:200, 2]) * 0.05  # low up-going rays: the reach cut matters most
+    dirs[:200] = _unit(dirs[:200])
+    dirs[200:220] = [0.0, 0.0, 1.0]
+    reach, sectors = reach_table(geom, origin), ray_sectors(dirs)
+    ref = cast_rays_reference(geom, origin, dirs)
+    for first_hit in (False, True):
+        fast = cast_rays(geom, origin, dirs, first_hit=first_hit, reach=reach, sectors=sectors)
+        np.testing.assert_array_equal(fast[0], ref[0])
+        np.testing.assert_array_equal(fast[1], ref[1])
+        if first_hit:
+            assert np.isnan(fast[2]).all()
+        else:
+            np.testing.assert_allclose(fast[2], ref[2], atol=1e-6, rtol=0)
+    assert (ref[0] == VEGETATION).any() and (ref[0] == SKY).any()
+
+
+def test_reach_table_needs_sectors() -> None:
+    geom = _random_geometry(np.random.default_rng(0), 5)
+    origin = np.array([0.0, 0.0, 1.6])
+    with pytest.raises(ValueError, match="sector"):
+        cast_rays(geom, origin, np.array([[0.0, 0.0, 1.0]]), reach=reach_table(geom, origin))
 
 
 def test_empty_geometry() -> None:

@@ -39,10 +39,25 @@ import numpy as np
 import shapely
 from numba import njit
 
+from greenscapes.sim.ray_primitives import (
+    BUILDING,
+    CROWNS,
+    GROUND,
+    ROOFS,
+    SKY,
+    TRUNKS,
+    VEGETATION,
+    WALLS,
+    better,
+    crown_entry,
+    roof_hit,
+    trunk_entry,
+    wall_hit,
+)
+
 if TYPE_CHECKING:
     from greenscapes.scene import Scene
 
-SKY, VEGETATION, BUILDING, GROUND = 0, 1, 2, 3
 #: Cell size of the grid when the scene has no crowns [m].
 DEFAULT_CELL_M = 8.0
 #: Smallest grid cell [m] (bounds the grid size for tiny crowns).
@@ -78,10 +93,10 @@ class RayGeometry:
     cell_top_m
         (nx·ny,) height of the highest object listed in each cell [m] (−∞: empty): a ray whose height
         over its span in a cell exceeds it hits nothing there, and the cell's lists are skipped.
-    crown_cell_start, crown_cell_items, trunk_cell_start, trunk_cell_items, wall_cell_start,
-    wall_cell_items, building_cell_start, building_cell_items
-        CSR lists (offsets (nx·ny + 1,), items) of the crowns, trunks, wall segments and buildings
-        (roofs) whose padded bounding box overlaps each cell.
+    cell_start, cell_items
+        CSR lists of the objects whose padded bounding box overlaps each cell, by kind
+        (:data:`CROWNS`, :data:`TRUNKS`, :data:`WALLS`, :data:`ROOFS`): the kind-k objects of cell c are
+        ``cell_items[cell_start[k, c]:cell_start[k, c + 1]]`` (offsets (4, nx·ny + 1), one items array).
     """
 
     crown_centre_m: np.ndarray
@@ -100,14 +115,8 @@ class RayGeometry:
     grid_shape: tuple[int, int]
     z_top_m: float
     cell_top_m: np.ndarray
-    crown_cell_start: np.ndarray
-    crown_cell_items: np.ndarray
-    trunk_cell_start: np.ndarray
-    trunk_cell_items: np.ndarray
-    wall_cell_start: np.ndarray
-    wall_cell_items: np.ndarray
-    building_cell_start: np.ndarray
-    building_cell_items: np.ndarray
+    cell_start: np.ndarray
+    cell_items: np.ndarray
 
     @classmethod
     def from_scene(cls, scene: Scene, cell_m: float | None = None) -> RayGeometry:
@@ -206,6 +215,7 @@ class RayGeometry:
         ):
             cell_of = np.repeat(np.arange(nx * ny), np.diff(start))
             np.maximum.at(cell_top, cell_of, top[items] + PAD_M)
+        shifts = np.cumsum([0] + [len(items) for _, items in lists[:-1]])
         return cls(
             centre,
             axes,
@@ -223,7 +233,8 @@ class RayGeometry:
             (nx, ny),
             float(z_top),
             cell_top,
-            *(a for lst in lists for a in lst),
+            np.stack([start + shift for (start, _), shift in zip(lists, shifts, strict=True)]),
+            np.ascontiguousarray(np.concatenate([items for _, items in lists]), dtype=np.int64),
         )
 
 
@@ -243,129 +254,24 @@ def _csr(bbox: np.ndarray, grid: tuple[np.ndarray, float, int, int]) -> tuple[np
     return start, np.ascontiguousarray(it[np.argsort(c, kind="stable")])
 
 
-#: A ray (ox, oy, oz, dx, dy, dz): origin [m] and unit direction, passed by value to the primitives.
-Ray = tuple[float, float, float, float, float, float]
-
-
 @njit(cache=True, fastmath=False)
-def _crown_entry(ray: Ray, cx: float, cy: float, cz: float, ia: float, ib: float, ih: float) -> float:
-    """Entry distance max(t⁰, 0) of a ray (ox, oy, oz, dx, dy, dz) into the ellipsoid of centre c and
-    inverse semi-axes (ia, ib, ih), ∞ if its chord ahead is empty.
+def _cast_kernel(
+    origins, dirs, crowns, trunks, walls, roofs, grid, lists, reach, first_hit, out
+):  # pragma: no cover
+    """The grid kernel (see the module docstring); argument tuples as packed by :func:`cast_rays`.
 
-    With p = (o − c)·inv, q = d·inv: |p + t·q|² = 1 ⇔ A t² + 2B t + C = 0, A = q·q, B = p·q,
-    C = p·p − 1; the chord is t ∈ [(−B − √Δ)/A, (−B + √Δ)/A], Δ = B² − A·C > 0, kept if t¹ > 0.
+    ``origins`` is (r, 3) or (1, 3) (one origin for every ray). With ``first_hit`` the traversal stops
+    at the first crown too (the transmittance is then not accumulated and is NaN). ``reach`` is empty
+    or, for one origin, each ray's sector and the table of :func:`reach_table`, which caps the length of
+    up-going rays.
     """
-    ox, oy, oz, dx, dy, dz = ray
-    px, py, pz = (ox - cx) * ia, (oy - cy) * ib, (oz - cz) * ih
-    qx, qy, qz = dx * ia, dy * ib, dz * ih
-    a = qx * qx + qy * qy + qz * qz
-    b = px * qx + py * qy + pz * qz
-    disc = b * b - a * (px * px + py * py + pz * pz - 1.0)
-    if disc <= 0.0:
-        return np.inf
-    s = np.sqrt(disc)
-    if (s - b) / a <= 0.0:
-        return np.inf
-    return max((-b - s) / a, 0.0)
-
-
-@njit(cache=True, fastmath=False)
-def _trunk_entry(ray: Ray, cx: float, cy: float, r: float, top: float) -> float:
-    """Entry distance of a ray into the solid cylinder (x−cx)² + (y−cy)² ≤ r², 0 ≤ z ≤ top (∞: miss).
-
-    The ray's interval in the disc (a quadratic in t, or all t for a vertical ray inside it) is
-    intersected with its interval in the slab 0 ≤ z ≤ top.
-    """
-    ox, oy, oz, dx, dy, dz = ray
-    if r <= 0.0 or top <= 0.0:
-        return np.inf
-    px, py = ox - cx, oy - cy
-    a = dx * dx + dy * dy
-    cc = px * px + py * py - r * r
-    t0, t1 = -np.inf, np.inf
-    if a == 0.0:
-        if cc > 0.0:
-            return np.inf
-    else:
-        b = px * dx + py * dy
-        disc = b * b - a * cc
-        if disc <= 0.0:
-            return np.inf
-        s = np.sqrt(disc)
-        t0, t1 = (-b - s) / a, (-b + s) / a
-    if dz == 0.0:
-        if oz < 0.0 or oz > top:
-            return np.inf
-    else:
-        za, zb = -oz / dz, (top - oz) / dz
-        t0, t1 = max(t0, min(za, zb)), min(t1, max(za, zb))
-    if t0 > t1 or t1 < 0.0:
-        return np.inf
-    return max(t0, 0.0)
-
-
-@njit(cache=True, fastmath=False)
-def _wall_hit(ray: Ray, x0: float, y0: float, x1: float, y1: float, height: float) -> float:
-    """Hit distance of a ray on the vertical quad over segment (x0, y0)–(x1, y1), 0 ≤ z ≤ height.
-
-    o + t·d = P₀ + s·e (in xy, e = P₁ − P₀) gives t = (w×e)/(d×e), s = (w×d)/(d×e) with w = P₀ − o;
-    a hit needs t ≥ 0, 0 ≤ s ≤ 1 and 0 ≤ z(t) ≤ height (rays parallel to the wall miss it).
-    """
-    ox, oy, oz, dx, dy, dz = ray
-    ex, ey = x1 - x0, y1 - y0
-    den = dx * ey - dy * ex
-    if den == 0.0:
-        return np.inf
-    wx, wy = x0 - ox, y0 - oy
-    t = (wx * ey - wy * ex) / den
-    s = (wx * dy - wy * dx) / den
-    if t < 0.0 or s < 0.0 or s > 1.0:
-        return np.inf
-    zt = oz + t * dz
-    if zt < 0.0 or zt > height:
-        return np.inf
-    return t
-
-
-@njit(cache=True, fastmath=False)
-def _roof_hit(
-    ray: Ray, height: float, bbox: np.ndarray, j: int, walls: np.ndarray, k0: int, k1: int
-) -> float:
-    """Hit distance of a ray on the roof plane z = height of building j (xy bounds ``bbox[j]``)
-    inside the polygon of ring segments ``walls[k0:k1]`` (even–odd rule: a horizontal ray from the
-    point crosses an odd number of edges)."""
-    ox, oy, oz, dx, dy, dz = ray
-    if dz == 0.0:
-        return np.inf
-    t = (height - oz) / dz
-    if t < 0.0:
-        return np.inf
-    x, y = ox + t * dx, oy + t * dy
-    if x < bbox[j, 0] or x > bbox[j, 2] or y < bbox[j, 1] or y > bbox[j, 3]:
-        return np.inf
-    inside = False
-    for k in range(k0, k1):
-        x0, y0, x1, y1 = walls[k, 0], walls[k, 1], walls[k, 2], walls[k, 3]
-        if (y0 > y) != (y1 > y) and x < x0 + (y - y0) * (x1 - x0) / (y1 - y0):
-            inside = not inside
-    return t if inside else np.inf
-
-
-@njit(cache=True, fastmath=False)
-def _better(t: float, c: int, i: int, bt: float, bc: int, bi: int) -> bool:
-    """Whether hit (t, class, instance) precedes (bt, bc, bi) in the lexicographic order."""
-    return t < bt or (t == bt and (c < bc or (c == bc and i < bi)))
-
-
-@njit(cache=True, fastmath=False)
-def _cast_kernel(origins, dirs, crowns, trunks, walls, roofs, grid, lists, out):  # pragma: no cover
-    """The grid kernel (see the module docstring); argument tuples as packed by :func:`cast_rays`."""
     centre, axes, tau = crowns
     r_trunk, trunk_top = trunks
     wall_xy, wall_h, wall_b = walls
     b_height, b_bbox, b_wall_start = roofs
     gx0, gy0, cell, nx, ny, z_top, cell_top = grid
-    crown_start, crown_items, trunk_start, trunk_items, wall_start, wall_items, bld_start, bld_items = lists
+    start, items = lists
+    ray_sector, sector_start, reach_neg_slope, reach_m = reach
     out_cls, out_inst, out_trans = out
     n, m, q = centre.shape[0], wall_xy.shape[0], b_height.shape[0]
     inv = 1.0 / axes
@@ -373,13 +279,12 @@ def _cast_kernel(origins, dirs, crowns, trunks, walls, roofs, grid, lists, out):
     r2 = np.empty(n)
     for i in range(n):
         r2[i] = (1.0 + 1e-9) * max(axes[i, 0], axes[i, 1], axes[i, 2]) ** 2 + 1e-6
-    crown_mark = np.full(n, -1, dtype=np.int64)
-    trunk_mark = np.full(n, -1, dtype=np.int64)
-    wall_mark = np.full(m, -1, dtype=np.int64)
-    bld_mark = np.full(q, -1, dtype=np.int64)
+    marks = np.full((4, max(n, m, q)), -1, dtype=np.int64)
     gx1, gy1 = gx0 + nx * cell, gy0 + ny * cell
-    for r in range(origins.shape[0]):
-        ray = (origins[r, 0], origins[r, 1], origins[r, 2], dirs[r, 0], dirs[r, 1], dirs[r, 2])
+    shared = origins.shape[0] == 1
+    for r in range(dirs.shape[0]):
+        o = 0 if shared else r
+        ray = (origins[o, 0], origins[o, 1], origins[o, 2], dirs[r, 0], dirs[r, 1], dirs[r, 2])
         ox, oy, oz, dx, dy, dz = ray
         bt, bc, bi = np.inf, SKY, -1
         if dz < 0.0:
@@ -393,6 +298,19 @@ def _cast_kernel(origins, dirs, crowns, trunks, walls, roofs, grid, lists, out):
             else:
                 ta, tb = (lo - ok) / dk, (hi - ok) / dk
                 t_in, t_out = max(t_in, min(ta, tb)), min(t_out, max(ta, tb))
+        h = np.sqrt(dx * dx + dy * dy)
+        if ray_sector.shape[0] > 0 and dz > 0.0 and h > 0.0:
+            # the cells an up-going ray of slope dz/h can still hit lie within reach_m[k − 1]
+            # k = first index in the sector with −need > −slope (binary search)
+            a, k = sector_start[ray_sector[r]], sector_start[ray_sector[r] + 1]
+            lo, neg_slope = a, -dz / h
+            while lo < k:
+                mid = (lo + k) // 2
+                if reach_neg_slope[mid] <= neg_slope:
+                    lo = mid + 1
+                else:
+                    k = mid
+            t_out = min(t_out, reach_m[k - 1] / h) if k > a else -1.0
         prod, ct, ci = 1.0, np.inf, -1
         if t_in <= t_out:
             # 2-D DDA: cell (ix, iy), distances tx, ty of the next x / y boundaries, dtx, dty between them
@@ -410,46 +328,48 @@ def _cast_kernel(origins, dirs, crowns, trunks, walls, roofs, grid, lists, out):
                 t_exit = min(tx, ty, t_out)
                 # the cell's lists are skipped when the ray passes above everything in it
                 if min(oz + t_enter * dz, oz + t_exit * dz) <= cell_top[c]:
-                    for k in range(crown_start[c], crown_start[c + 1]):
-                        i = crown_items[k]
-                        if crown_mark[i] == r:
+                    for j in range(start[CROWNS, c], start[CROWNS, c + 1]):
+                        i = items[j]
+                        if marks[CROWNS, i] == r:
                             continue
-                        crown_mark[i] = r
+                        marks[CROWNS, i] = r
                         ex, ey, ez = centre[i, 0] - ox, centre[i, 1] - oy, centre[i, 2] - oz
                         tc = ex * dx + ey * dy + ez * dz
                         if ex * ex + ey * ey + ez * ez - tc * tc > r2[i]:
                             continue
-                        te = _crown_entry(
+                        te = crown_entry(
                             ray, centre[i, 0], centre[i, 1], centre[i, 2], inv[i, 0], inv[i, 1], inv[i, 2]
                         )
                         if te < np.inf:
                             prod *= tau[i]
                             if te < ct or (te == ct and i < ci):
                                 ct, ci = te, i
-                    for k in range(trunk_start[c], trunk_start[c + 1]):
-                        i = trunk_items[k]
-                        if trunk_mark[i] != r:
-                            trunk_mark[i] = r
-                            te = _trunk_entry(ray, centre[i, 0], centre[i, 1], r_trunk[i], trunk_top[i])
-                            if _better(te, VEGETATION, i, bt, bc, bi):
+                    for j in range(start[TRUNKS, c], start[TRUNKS, c + 1]):
+                        i = items[j]
+                        if marks[TRUNKS, i] != r:
+                            marks[TRUNKS, i] = r
+                            te = trunk_entry(ray, centre[i, 0], centre[i, 1], r_trunk[i], trunk_top[i])
+                            if better(te, VEGETATION, i, bt, bc, bi):
                                 bt, bc, bi = te, VEGETATION, i
-                    for k in range(wall_start[c], wall_start[c + 1]):
-                        j = wall_items[k]
-                        if wall_mark[j] != r:
-                            wall_mark[j] = r
-                            x0, y0, x1, y1 = wall_xy[j, 0], wall_xy[j, 1], wall_xy[j, 2], wall_xy[j, 3]
-                            te = _wall_hit(ray, x0, y0, x1, y1, wall_h[j])
-                            if _better(te, BUILDING, wall_b[j], bt, bc, bi):
-                                bt, bc, bi = te, BUILDING, wall_b[j]
-                    for k in range(bld_start[c], bld_start[c + 1]):
-                        j = bld_items[k]
-                        if bld_mark[j] != r:
-                            bld_mark[j] = r
-                            k0, k1 = b_wall_start[j], b_wall_start[j + 1]
-                            te = _roof_hit(ray, b_height[j], b_bbox, j, wall_xy, k0, k1)
-                            if _better(te, BUILDING, j, bt, bc, bi):
-                                bt, bc, bi = te, BUILDING, j
-                if bt <= t_exit or t_exit >= t_out:
+                    for j in range(start[WALLS, c], start[WALLS, c + 1]):
+                        i = items[j]
+                        if marks[WALLS, i] != r:
+                            marks[WALLS, i] = r
+                            te = wall_hit(
+                                ray, wall_xy[i, 0], wall_xy[i, 1], wall_xy[i, 2], wall_xy[i, 3], wall_h[i]
+                            )
+                            if better(te, BUILDING, wall_b[i], bt, bc, bi):
+                                bt, bc, bi = te, BUILDING, wall_b[i]
+                    for j in range(start[ROOFS, c], start[ROOFS, c + 1]):
+                        i = items[j]
+                        if marks[ROOFS, i] != r:
+                            marks[ROOFS, i] = r
+                            te = roof_hit(
+                                ray, b_height[i], b_bbox, i, wall_xy, b_wall_start[i], b_wall_start[i + 1]
+                            )
+                            if better(te, BUILDING, i, bt, bc, bi):
+                                bt, bc, bi = te, BUILDING, i
+                if (min(bt, ct) if first_hit else bt) <= t_exit or t_exit >= t_out:
                     break
                 t_enter = t_exit
                 if tx < ty:
@@ -460,28 +380,137 @@ def _cast_kernel(origins, dirs, crowns, trunks, walls, roofs, grid, lists, out):
                     break
         if ct < bt:
             bc, bi = VEGETATION, ci
-        out_cls[r], out_inst[r], out_trans[r] = bc, bi, (prod if bt == np.inf else 0.0)
+        out_cls[r], out_inst[r] = bc, bi
+        out_trans[r] = np.nan if first_hit else (prod if bt == np.inf else 0.0)
 
 
 def _checked(origins_m: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(r, 3) C-contiguous float64 origins and directions of equal shape."""
+    """C-contiguous float64 origins, (r, 3) or (1, 3) (one origin for every ray), and (r, 3) directions."""
     o = np.ascontiguousarray(origins_m, dtype=np.float64).reshape(-1, 3)
     d = np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 3)
-    if o.shape != d.shape:
+    if len(o) not in (1, len(d)):
         raise ValueError(f"origins {o.shape} and directions {d.shape} differ")
     return o, d
 
 
 def cast_rays(
-    geom: RayGeometry, origins_m: np.ndarray, directions: np.ndarray
+    geom: RayGeometry,
+    origins_m: np.ndarray,
+    directions: np.ndarray,
+    first_hit: bool = False,
+    reach: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    sectors: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """First hit class (r,) uint8, instance (r,) int32 and transmittance (r,) float32 of r rays
-    (origins [m], unit directions), by the grid kernel (see the module docstring)."""
+    (origins [m], (r, 3) or one (3,) for all; unit directions), by the grid kernel (see the module
+    docstring).
+
+    ``first_hit=True`` stops each ray at its first hit, crowns included: class and instance are the
+    same, and the transmittance, which needs every crown along the ray, is NaN (for views that only
+    need the segmentation, such as the eye-level skyline).
+
+    For rays from one origin, ``reach`` (:func:`reach_table` of that origin) and ``sectors``
+    (:func:`ray_sectors` of the directions) cut each up-going ray where nothing more can be hit;
+    the result is the same, found sooner.
+    """
     o, d = _checked(origins_m, directions)
+    if reach is None:
+        sectors, reach = np.zeros(0, dtype=np.int64), (np.zeros(1, dtype=np.int64), np.zeros(0), np.zeros(0))
+    else:
+        if len(o) != 1 or sectors is None or len(sectors) != len(d):
+            raise ValueError("a reach table needs one origin and the sector of every ray")
+        sectors = np.ascontiguousarray(sectors, dtype=np.int64)
+    return _run(geom, o, d, (sectors, *reach), first_hit)
+
+
+#: Azimuth sectors of the reach table of :func:`reach_table`.
+REACH_SECTORS = 64
+
+
+@njit(cache=True, fastmath=False)
+def _reach_kernel(ox, oy, oz, gx0, gy0, cell, nx, ny, cell_top, n_sec):  # pragma: no cover
+    """Per azimuth sector, the non-empty cells that reach into it, sorted by the slope ``need`` that
+    clears them (decreasing), with the running maximum of their far distances (see
+    :func:`reach_table`). Returns CSR offsets (n_sec + 1,), −need and the running maxima."""
+    width = 2.0 * np.pi / n_sec
+    counts = np.zeros(n_sec + 1, dtype=np.int64)
+    lo_sec = np.empty(nx * ny, dtype=np.int64)
+    n_of = np.zeros(nx * ny, dtype=np.int64)
+    need = np.empty(nx * ny)
+    far = np.empty(nx * ny)
+    for c in range(nx * ny):
+        if cell_top[c] == -np.inf:
+            continue
+        x0, y0 = gx0 + (c % nx) * cell - ox, gy0 + (c // nx) * cell - oy
+        x1, y1 = x0 + cell, y0 + cell
+        s_min = np.hypot(max(x0, -x1, 0.0), max(y0, -y1, 0.0))
+        far[c] = np.hypot(max(abs(x0), abs(x1)), max(abs(y0), abs(y1)))
+        if s_min <= 0.0:
+            need[c], lo_sec[c], n_of[c] = np.inf, 0, n_sec
+        else:
+            need[c] = (cell_top[c] - oz) / s_min
+            # azimuths (clockwise from +y) of the corners, relative to the centre's, span < π
+            mid = np.arctan2(0.5 * (x0 + x1), 0.5 * (y0 + y1))
+            a0, a1 = np.inf, -np.inf
+            for x, y in ((x0, y0), (x0, y1), (x1, y0), (x1, y1)):
+                da = (np.arctan2(x, y) - mid + np.pi) % (2.0 * np.pi) - np.pi
+                a0, a1 = min(a0, da), max(a1, da)
+            first = int(np.floor((mid + a0) / width))
+            lo_sec[c], n_of[c] = first % n_sec, min(int(np.floor((mid + a1) / width)) - first + 1, n_sec)
+        for k in range(n_of[c]):
+            counts[(lo_sec[c] + k) % n_sec + 1] += 1
+    start = np.cumsum(counts)
+    fill = start[:-1].copy()
+    neg = np.empty(start[-1])
+    reach = np.empty(start[-1])
+    for c in range(nx * ny):
+        for k in range(n_of[c]):
+            sec = (lo_sec[c] + k) % n_sec
+            neg[fill[sec]], reach[fill[sec]] = -need[c], far[c]
+            fill[sec] += 1
+    for sec in range(n_sec):
+        a, b = start[sec], start[sec + 1]
+        order = np.argsort(neg[a:b], kind="mergesort")
+        neg[a:b], reach[a:b] = neg[a:b][order], reach[a:b][order]
+        for j in range(a + 1, b):
+            reach[j] = max(reach[j], reach[j - 1])
+    return start, neg, reach
+
+
+def reach_table(geom: RayGeometry, origin_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """How far an up-going ray from one origin can still hit something, by its azimuth and slope.
+
+    Over cell c a ray of slope m = d_z/|d_xy| is at least at height z_o + m·s_min(c), s_min the
+    horizontal distance from the origin to the cell, so it can only hit in the cells that satisfy
+    m ≤ need(c) = (top(c) − z_o)/s_min(c) (∞ for the cell under the origin), and among those only in
+    the cells whose azimuth interval, seen from the origin, overlaps the ray's azimuth sector (of
+    :data:`REACH_SECTORS`). Per sector the cells are sorted by need, decreasing, with R_k the running
+    maximum of their far distances s_max: a ray of slope m stops at the horizontal distance
+    R_{k−1}, k = #{c in the sector : need(c) ≥ m} (it hits nothing if k = 0). Returns the sector
+    offsets, −need (increasing within a sector) and R + :data:`PAD_M` [m].
+    """
+    g = geom
+    ox, oy, oz = (float(v) for v in origin_m)
+    (gx0, gy0), (nx, ny) = g.grid_origin_m, g.grid_shape
+    start, neg, reach = _reach_kernel(ox, oy, oz, gx0, gy0, g.cell_m, nx, ny, g.cell_top_m, REACH_SECTORS)
+    return start, neg, reach + PAD_M
+
+
+def ray_sectors(directions: np.ndarray) -> np.ndarray:
+    """(r,) azimuth sector (of :data:`REACH_SECTORS`) of each direction, azimuth clockwise from +y."""
+    d = np.asarray(directions, dtype=float).reshape(-1, 3)
+    az = np.mod(np.arctan2(d[:, 0], d[:, 1]), 2.0 * np.pi)
+    return np.minimum((az / (2.0 * np.pi) * REACH_SECTORS).astype(np.int64), REACH_SECTORS - 1)
+
+
+def _run(
+    geom: RayGeometry, o: np.ndarray, d: np.ndarray, reach: tuple[np.ndarray, ...], first_hit: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Allocate the buffers and call the kernel with the geometry's arrays."""
     out = (
-        np.empty(len(o), dtype=np.uint8),
-        np.empty(len(o), dtype=np.int32),
-        np.empty(len(o), dtype=np.float32),
+        np.empty(len(d), dtype=np.uint8),
+        np.empty(len(d), dtype=np.int32),
+        np.empty(len(d), dtype=np.float32),
     )
     g = geom
     _cast_kernel(
@@ -492,16 +521,9 @@ def cast_rays(
         (g.wall_xy_m, g.wall_height_m, g.wall_building),
         (g.building_height_m, g.building_bbox_m, g.building_wall_start),
         (*g.grid_origin_m, g.cell_m, *g.grid_shape, g.z_top_m, g.cell_top_m),
-        (
-            g.crown_cell_start,
-            g.crown_cell_items,
-            g.trunk_cell_start,
-            g.trunk_cell_items,
-            g.wall_cell_start,
-            g.wall_cell_items,
-            g.building_cell_start,
-            g.building_cell_items,
-        ),
+        (g.cell_start, g.cell_items),
+        reach,
+        first_hit,
         out,
     )
     return out
@@ -512,6 +534,7 @@ def cast_rays_reference(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """As :func:`cast_rays`, by a plain loop over every ray and every object (no grid); slow."""
     o, d = _checked(origins_m, directions)
+    o = np.broadcast_to(o, d.shape)
     g = geom
     cls = np.empty(len(o), dtype=np.uint8)
     inst = np.empty(len(o), dtype=np.int32)
@@ -523,15 +546,15 @@ def cast_rays_reference(
         crowns = []
         for i in range(len(g.crown_tau)):
             c = g.crown_centre_m[i]
-            te = _crown_entry(ray, c[0], c[1], c[2], *inv_axes[i])
+            te = crown_entry(ray, c[0], c[1], c[2], *inv_axes[i])
             if te < np.inf:
                 crowns.append((te, VEGETATION, i))
-            hits.append((_trunk_entry(ray, c[0], c[1], g.trunk_radius_m[i], g.trunk_top_m[i]), VEGETATION, i))
+            hits.append((trunk_entry(ray, c[0], c[1], g.trunk_radius_m[i], g.trunk_top_m[i]), VEGETATION, i))
         for j in range(len(g.wall_xy_m)):
             w = g.wall_xy_m[j]
             hits.append(
                 (
-                    _wall_hit(ray, w[0], w[1], w[2], w[3], g.wall_height_m[j]),
+                    wall_hit(ray, w[0], w[1], w[2], w[3], g.wall_height_m[j]),
                     BUILDING,
                     int(g.wall_building[j]),
                 )
@@ -540,7 +563,7 @@ def cast_rays_reference(
             k0, k1 = g.building_wall_start[j], g.building_wall_start[j + 1]
             hits.append(
                 (
-                    _roof_hit(ray, g.building_height_m[j], g.building_bbox_m, j, g.wall_xy_m, k0, k1),
+                    roof_hit(ray, g.building_height_m[j], g.building_bbox_m, j, g.wall_xy_m, k0, k1),
                     BUILDING,
                     j,
                 )

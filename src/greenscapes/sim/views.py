@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from greenscapes.layout.viewpoints import Viewpoints
-from greenscapes.sim.raycast import SKY, RayGeometry, cast_rays
+from greenscapes.sim.raycast import SKY, RayGeometry, cast_rays, ray_sectors, reach_table
 
 PROJECTIONS = ("orthographic", "equisolid")
 
@@ -56,6 +56,25 @@ def fisheye_rays(
     return dirs, valid, theta
 
 
+@lru_cache(maxsize=8)
+def _valid_rays(size_px: int, projection: str) -> tuple[np.ndarray, np.ndarray]:
+    """The directions of the valid pixels of :func:`fisheye_rays`, (k, 3) C-contiguous, and their
+    azimuth sectors, cached."""
+    dirs, valid, _ = fisheye_rays(size_px, projection)
+    sel = np.ascontiguousarray(dirs[valid])
+    sectors = ray_sectors(sel)
+    sel.flags.writeable = sectors.flags.writeable = False
+    return sel, sectors
+
+
+@lru_cache(maxsize=64)
+def _eye_sectors(width_px: int, height_px: int, hfov_deg: float, azimuth_deg: float) -> np.ndarray:
+    """Azimuth sectors of :func:`eye_level_rays`, cached."""
+    sectors = ray_sectors(eye_level_rays(width_px, height_px, hfov_deg, azimuth_deg))
+    sectors.flags.writeable = False
+    return sectors
+
+
 @lru_cache(maxsize=64)
 def eye_level_rays(
     width_px: int = 512, height_px: int = 128, hfov_deg: float = 90.0, azimuth_deg: float = 0.0
@@ -86,14 +105,16 @@ def render_viewpoint(
     hfov_deg: float = 90.0,
 ) -> dict[str, np.ndarray]:
     """Buffers ``fisheye_cls``, ``fisheye_instance``, ``fisheye_transmittance`` (N × N) and
-    ``eye_cls``, ``eye_instance``, ``eye_transmittance`` (h × w) seen from (x, y, eye height) [m].
+    ``eye_cls``, ``eye_instance`` (h × w) seen from (x, y, eye height) [m].
 
     ``eye_px`` is (width, height); see :func:`~greenscapes.sim.raycast.cast_rays` for the buffers.
+    The eye-level view is a segmentation (the skyline needs no transmittance), cast first-hit only.
     """
     origin = np.array([float(xy_m[0]), float(xy_m[1]), float(eye_height_m)])
     dirs, valid, _ = fisheye_rays(fisheye_px, projection)
-    sel = dirs[valid]
-    cls, inst, trans = cast_rays(geom, np.broadcast_to(origin, sel.shape), sel)
+    reach = reach_table(geom, origin)
+    sel, sectors = _valid_rays(fisheye_px, projection)
+    cls, inst, trans = cast_rays(geom, origin, sel, reach=reach, sectors=sectors)
     out: dict[str, Any] = {}
     full_cls = np.full(len(dirs), SKY, dtype=np.uint8)
     full_inst = np.full(len(dirs), -1, dtype=np.int32)
@@ -104,9 +125,9 @@ def render_viewpoint(
     out["fisheye_transmittance"] = full_trans.reshape(shape)
     w, h = eye_px
     eye = eye_level_rays(w, h, float(hfov_deg), float(azimuth_deg))
-    cls, inst, trans = cast_rays(geom, np.broadcast_to(origin, eye.shape), eye)
+    sectors = _eye_sectors(w, h, float(hfov_deg), float(azimuth_deg))
+    cls, inst, _ = cast_rays(geom, origin, eye, first_hit=True, reach=reach, sectors=sectors)
     out["eye_cls"], out["eye_instance"] = cls.reshape(h, w), inst.reshape(h, w)
-    out["eye_transmittance"] = trans.reshape(h, w)
     return out
 
 
