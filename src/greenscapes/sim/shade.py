@@ -1,0 +1,619 @@
+"""Path shade under the sun path: shadow propagation in a voxel grid (Palubicki et al. 2009).
+
+Voxel grid
+    Cubic voxels of side v = ``voxel_m`` (default 1 m). Horizontally a north-up
+    :class:`~greenscapes.geo.Grid` over the lot's bounding box grown by ``pad_m`` (crowns may
+    overhang the lot edge) and snapped to multiples of v; row r grows southward, column c eastward.
+    Vertically layers k = 0, 1, … with layer k spanning z ∈ [k·v, (k + 1)·v); layer 0 is the ground
+    layer. The grid is as tall as the highest crown top of the scene, at most ``max_height_m``
+    (crown parts above it, or beyond the pad, are dropped). Trunks are ignored (they are thin).
+
+Voxel weights
+    A crown is the solid ellipsoid of semi-axes a, b, h = c·(1 − ρ)/2 centred at height
+    cz = c·ρ + h (as in :mod:`greenscapes.sim.raycast`). k_shade is the shadow strength of one
+    fully occupied 1 m voxel, 1 − exp(−G·LAD·1 m), so the crown's optical depth per metre of vertical
+    path is μ = −ln(1 − k_shade). Each voxel column is sampled at n × n points (n = ``subsamples``);
+    at each point the vertical chord of the ellipsoid, [cz − h√(1 − r²), cz + h√(1 − r²)] with
+    r² = ((x − cx)/a)² + ((y − cy)/b)², is intersected with every layer exactly. The voxel's optical
+    depth is D = Σ_crowns μ·ℓ̄, ℓ̄ the chord length inside the voxel averaged over the n² points
+    (fractional occupancy, continuous in the crown sizes), and its weight is
+
+        a_v = 1 − exp(−D),
+
+    which is k_shade for a voxel filled by one crown (v = 1 m) and 1 − ∏(1 − k_i) where crowns overlap.
+
+Propagation
+    Each voxel (r, c, k) adds a_v·w_q to the voxels (r + Δr_q + p, c + Δc_q + p′, k − q), |p|, |p′| ≤ q,
+    for q = 0 … q_max: a pyramid widening by one voxel per layer, sheared toward the anti-solar
+    direction. For the unit vector ŝ toward the sun (s_z > 0):
+
+        w_q = b^(−q·v/s_z),   Δc_q = rint(−q·s_x/s_z),   Δr_q = rint(+q·s_y/s_z)
+
+    (the path through q layers is q·v/s_z long; rows grow southward). Offsets are rounded to the
+    nearest voxel (``numpy.rint``, ties to even; the position error is ≤ v/2 per layer and does not
+    depend on the scene, so the metric stays continuous in the crown sizes). q_max spans the whole
+    grid (q_max + 1 = ``max_height_m``/v layers): a 20 m crown shades the ground. It is a linear
+    convolution: per source layer k a box sum of side 2q + 1 over a summed-area table, shifted by
+    (Δr_q, Δc_q) — :func:`propagate` (numba); :func:`propagate_reference` is the per-voxel loop.
+
+Shade
+    C = ``capacity`` = 1; the light exposure is Q = max(C − s, 0) with s = s_veg + C·β, β = 1 where
+    the ground is in a building's shadow. Buildings cast full, sharp shadows: a ground point is
+    shadowed when the ray toward the sun meets a building prism (footprint × [0, H]), i.e. it lies
+    in the footprint swept by the vector −H·(s_x, s_y)/s_z (footprint, its translate and every edge's
+    parallelogram; rasterised at the masks' resolution). Only buildings within the site extent count.
+    The shade value of a ground sample is min(s, C)/C ∈ [0, 1].
+
+Scoring
+    Path samples are the path pixels inside the lot of the masks raster; each voxel column holding
+    some is a path cell, weighted by its path area A_n. β_n is the fraction of the cell's path
+    pixels in building shadow, so the cell's value is v_n = β_n + (1 − β_n)·min(s_veg,n, C)/C.
+    Per hour: path shade = Σ A_n·v_n / Σ A_n; shaded fraction = Σ A_n·(β_n + (1 − β_n)·[min(s_veg,n,
+    C)/C ≥ θ]) / Σ A_n with θ = ``shaded_threshold`` = 0.5. The aggregates are the means over the
+    hours; a lot without paths gives NaN.
+
+Calibration of b
+    b = :data:`ATTENUATION_B` = 1.98 m⁻¹ minimises (grid search, step 0.01, v = 1 m, n = 2, vertical
+    sun) the RMS difference between the mean shade value over the ground cells under each tree
+    species' mean crown (cell centres inside the footprint ellipse; :func:`shade_under_crown`) and
+    1 − τ, τ the species' leaf-on transmissivity. Over the 32 tree species: RMS 0.24, mean +0.12,
+    max 0.54 (Cornus florida, τ = 0.73); shrubs (sub-voxel crowns) are not part of the fit
+    (``tests/test_shade.py``). The fit is poor by construction: the ground shadow of this model is
+    governed by the height of the crown's lowest voxels above the ground (w_q), not by τ. A b close
+    to 1 saturates s ≫ C under and around every crown (shade 1 everywhere, RMS 0.27); b > 2.1 makes
+    large crowns nearly shadowless. With b ≈ 2 the weights favour the lowest crown voxels, so the
+    shadow of a deep crown is centred below its centre height, and lower suns (w_q ∝ b^(−q/s_z))
+    cast weaker vegetation shadows.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import shapely
+from numba import njit
+from rasterio.features import rasterize
+
+from greenscapes.errors import ConfigError
+from greenscapes.geo import Grid
+from greenscapes.site.raster import Masks
+from greenscapes.site.site import Site
+
+if TYPE_CHECKING:
+    from greenscapes.scene import Scene
+    from greenscapes.sim.sun import SunPath
+
+#: Calibrated attenuation base b [per metre of path] (see the module docstring).
+ATTENUATION_B = 1.98
+#: Largest k_shade used (k = 1 would be an infinite optical depth).
+MAX_K_SHADE = 1.0 - 1e-6
+
+
+@dataclass(frozen=True, slots=True)
+class ShadeConfig:
+    """Constants of the shade model (see the module docstring).
+
+    Attributes
+    ----------
+    voxel_m
+        Voxel side v [m].
+    attenuation_b
+        b > 1: a voxel's contribution q layers down is weighted b^(−q·v/s_z).
+    capacity
+        C > 0: the shadow that means full shade.
+    shaded_threshold
+        θ ∈ (0, 1]: a path sample counts as shaded when its value min(s, C)/C ≥ θ.
+    pad_m
+        Margin around the lot's bounding box in which crowns are kept [m].
+    max_height_m
+        Height of the tallest possible grid [m]; the layers q_max + 1 = ⌈max_height_m / v⌉.
+    subsamples
+        n: the vertical chords of the crowns are sampled at n × n points per voxel column.
+    """
+
+    voxel_m: float = 1.0
+    attenuation_b: float = ATTENUATION_B
+    capacity: float = 1.0
+    shaded_threshold: float = 0.5
+    pad_m: float = 12.0
+    max_height_m: float = 40.0
+    subsamples: int = 2
+
+    def __post_init__(self) -> None:
+        checks = [
+            (self.voxel_m > 0 and math.isfinite(self.voxel_m), "voxel_m must be a positive length"),
+            (self.attenuation_b > 1 and math.isfinite(self.attenuation_b), "attenuation_b must exceed 1"),
+            (self.capacity > 0 and math.isfinite(self.capacity), "capacity must be positive"),
+            (0 < self.shaded_threshold <= 1, "shaded_threshold must lie in (0, 1]"),
+            (self.pad_m >= 0 and math.isfinite(self.pad_m), "pad_m must be ≥ 0"),
+            (
+                self.max_height_m >= self.voxel_m and math.isfinite(self.max_height_m),
+                "max_height_m must be at least one voxel",
+            ),
+            (isinstance(self.subsamples, int) and 1 <= self.subsamples <= 8, "subsamples must be 1 … 8"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ConfigError(f"shade config: {message}")
+
+    @property
+    def n_layers(self) -> int:
+        """q_max + 1: the number of layers of the tallest grid."""
+        return max(1, math.ceil(self.max_height_m / self.voxel_m - 1e-9))
+
+
+@dataclass(frozen=True)
+class ShadeResult:
+    """Path shade of one scene (k sun hours).
+
+    Attributes
+    ----------
+    path_shade, shaded_fraction
+        Means over the hours of the per-hour values [-] (NaN without path cells).
+    hours
+        (k,) hours [h, apparent solar time].
+    path_shade_by_hour, shaded_fraction_by_hour
+        (k,) area-weighted mean shade value and shaded share of the path cells [-].
+    field
+        (ny, nx) float32 mean shade value over the hours per ground cell of ``grid`` (NaN off the
+        path cells unless the full field was asked for).
+    grid
+        North-up grid of ``field`` in local metres.
+    path_mask
+        (ny, nx) bool: the scored path cells.
+    path_area_m2
+        Path area inside the lot that was scored [m²].
+    """
+
+    path_shade: float
+    shaded_fraction: float
+    hours: np.ndarray
+    path_shade_by_hour: np.ndarray
+    shaded_fraction_by_hour: np.ndarray
+    field: np.ndarray
+    grid: Grid
+    path_mask: np.ndarray
+    path_area_m2: float
+
+    @property
+    def extent_m(self) -> tuple[float, float, float, float]:
+        """(left, right, bottom, top) [m] of ``field`` for ``imshow(..., origin="upper")``."""
+        t = self.grid.pixel_to_world
+        left, top = t.c, t.f
+        return (left, left + self.grid.width_px * t.a, top + self.grid.height_px * t.e, top)
+
+
+def crown_arrays(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(n, 3) crown centres [m], (n, 3) semi-axes (a, b, h) [m], (n,) optical depth μ [1/m].
+
+    h = c·(1 − ρ)/2, cz = c·ρ + h, μ = −ln(1 − k_shade) (k_shade clipped to [0, :data:`MAX_K_SHADE`]).
+    """
+    z = scene.z
+    rho = np.array([s.crown_base_ratio for s in scene.static.library.species])[scene.species]
+    h = 0.5 * z[:, 2] * (1.0 - rho)
+    centre = np.column_stack([scene.xy_m, z[:, 2] * rho + h])
+    axes = np.column_stack([z[:, 0], z[:, 1], h])
+    return centre, axes, -np.log1p(-np.clip(z[:, 3], 0.0, MAX_K_SHADE))
+
+
+@njit(cache=True)
+def _voxelize_kernel(centre, axes, mu, x0, y0, v, sub, a, bbox):  # pragma: no cover - numba
+    nz, ny, nx = a.shape
+    inv_area = 1.0 / (sub * sub)
+    for i in range(centre.shape[0]):
+        cx, cy, cz = centre[i, 0], centre[i, 1], centre[i, 2]
+        ax, by, hz = axes[i, 0], axes[i, 1], axes[i, 2]
+        if ax <= 0.0 or by <= 0.0 or hz <= 0.0 or mu[i] <= 0.0:
+            continue
+        c0 = max(math.floor((cx - ax - x0) / v), 0)
+        c1 = min(math.floor((cx + ax - x0) / v) + 1, nx)
+        r0 = max(math.floor((y0 - cy - by) / v), 0)
+        r1 = min(math.floor((y0 - cy + by) / v) + 1, ny)
+        k0 = max(math.floor((cz - hz) / v), 0)
+        k1 = min(math.floor((cz + hz) / v) + 1, nz)
+        if c0 >= c1 or r0 >= r1 or k0 >= k1:
+            continue
+        for k in range(k0, k1):
+            bbox[k, 0] = min(bbox[k, 0], r0)
+            bbox[k, 1] = max(bbox[k, 1], r1)
+            bbox[k, 2] = min(bbox[k, 2], c0)
+            bbox[k, 3] = max(bbox[k, 3], c1)
+        for r in range(r0, r1):
+            for c in range(c0, c1):
+                for su in range(sub):
+                    dx = (x0 + (c + (su + 0.5) / sub) * v - cx) / ax
+                    for sv in range(sub):
+                        dy = (y0 - (r + (sv + 0.5) / sub) * v - cy) / by
+                        rr = dx * dx + dy * dy
+                        if rr >= 1.0:
+                            continue
+                        half = hz * math.sqrt(1.0 - rr)
+                        lo, hi = cz - half, cz + half
+                        for k in range(max(math.floor(lo / v), 0), min(math.floor(hi / v) + 1, nz)):
+                            overlap = min(hi, (k + 1) * v) - max(lo, k * v)
+                            if overlap > 0.0:
+                                a[k, r, c] += mu[i] * overlap * inv_area
+    for k in range(nz):
+        for r in range(bbox[k, 0], bbox[k, 1]):
+            for c in range(bbox[k, 2], bbox[k, 3]):
+                a[k, r, c] = 1.0 - math.exp(-a[k, r, c])
+
+
+def voxelize_crowns(
+    centre_m: np.ndarray, axes_m: np.ndarray, mu_per_m: np.ndarray, grid: Grid, n_layers: int, subsamples: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Voxel weights a_v = 1 − exp(−Σ μ·ℓ̄) of crowns on ``grid`` × ``n_layers`` (module docstring).
+
+    Parameters
+    ----------
+    centre_m, axes_m, mu_per_m
+        (n, 3) ellipsoid centres, (n, 3) semi-axes (a, b, h) [m], (n,) optical depth per metre [1/m].
+    grid
+        North-up horizontal grid; its resolution is the voxel side v [m].
+    n_layers
+        Number of layers nz (layer k spans [k·v, (k + 1)·v)).
+    subsamples
+        n: chords sampled at n × n points per column.
+
+    Returns
+    -------
+    a : (nz, ny, nx) float32 voxel weights in [0, 1).
+    bbox : (nz, 4) int64 half-open row and column ranges (r0, r1, c0, c1) holding every nonzero
+        weight of each layer (r0 ≥ r1 when the layer is empty).
+    """
+    ny, nx = grid.shape
+    a = np.zeros((n_layers, ny, nx), dtype=np.float32)
+    bbox = np.tile(np.array([ny, 0, nx, 0], dtype=np.int64), (n_layers, 1))
+    t = grid.pixel_to_world
+    _voxelize_kernel(
+        np.ascontiguousarray(centre_m, dtype=np.float64).reshape(-1, 3),
+        np.ascontiguousarray(axes_m, dtype=np.float64).reshape(-1, 3),
+        np.ascontiguousarray(mu_per_m, dtype=np.float64).reshape(-1),
+        float(t.c),
+        float(t.f),
+        float(grid.resolution_m),
+        int(subsamples),
+        a,
+        bbox,
+    )
+    return a, bbox
+
+
+def layer_kernels(
+    sun_vectors: np.ndarray, n_layers: int, voxel_m: float, b: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-sun layer weights w_q = b^(−q·v/s_z) and offsets (Δr_q, Δc_q) = rint(q·s_y/s_z, −q·s_x/s_z).
+
+    Returns
+    -------
+    weights : (k, n_layers) float64.
+    offsets : (k, n_layers, 2) int64 (row, column) shifts [voxels].
+    """
+    s = np.asarray(sun_vectors, dtype=np.float64).reshape(-1, 3)
+    if np.any(s[:, 2] <= 0):
+        raise ConfigError("shade: every sun vector must point above the horizon (s_z > 0)")
+    q = np.arange(n_layers, dtype=np.float64)
+    tan_y, tan_x = s[:, 1:2] / s[:, 2:3], s[:, 0:1] / s[:, 2:3]
+    weights = np.power(b, -q * voxel_m / s[:, 2:3])
+    offsets = np.stack([np.rint(q * tan_y), np.rint(-q * tan_x)], axis=-1).astype(np.int64)
+    return weights, offsets
+
+
+@njit(cache=True)
+def _propagate_kernel(a, bbox, weights, offsets, layers, rows, cols, out):  # pragma: no cover - numba
+    nz, ny, nx = a.shape
+    n_sun, n_q = weights.shape
+    sat = np.zeros((ny + 1, nx + 1))
+    for k in range(nz):
+        r0, r1, c0, c1 = bbox[k, 0], bbox[k, 1], bbox[k, 2], bbox[k, 3]
+        if r0 >= r1 or c0 >= c1:
+            continue
+        for r in range(r1 - r0):
+            acc = 0.0
+            for c in range(c1 - c0):
+                acc += a[k, r0 + r, c0 + c]
+                sat[r + 1, c + 1] = sat[r, c + 1] + acc
+        for li in range(layers.shape[0]):
+            q = k - layers[li]
+            if q < 0 or q >= n_q:
+                continue
+            for s in range(n_sun):
+                w = weights[s, q]
+                dr, dc = offsets[s, q, 0], offsets[s, q, 1]
+                for n in range(rows.shape[0]):
+                    rr, cc = rows[n] - dr, cols[n] - dc
+                    lo_r, hi_r = max(rr - q, r0), min(rr + q + 1, r1)
+                    if lo_r >= hi_r:
+                        continue
+                    lo_c, hi_c = max(cc - q, c0), min(cc + q + 1, c1)
+                    if lo_c >= hi_c:
+                        continue
+                    lo_r -= r0
+                    hi_r -= r0
+                    lo_c -= c0
+                    hi_c -= c0
+                    box = sat[hi_r, hi_c] - sat[lo_r, hi_c] - sat[hi_r, lo_c] + sat[lo_r, lo_c]
+                    out[s, li, n] += w * box
+
+
+def layer_bbox(a: np.ndarray) -> np.ndarray:
+    """(nz, 4) half-open (r0, r1, c0, c1) of the nonzero weights of each layer (r0 ≥ r1: empty)."""
+    nz, ny, nx = a.shape
+    bbox = np.tile(np.array([ny, 0, nx, 0], dtype=np.int64), (nz, 1))
+    for k in range(nz):
+        r, c = np.nonzero(a[k])
+        if len(r):
+            bbox[k] = (r.min(), r.max() + 1, c.min(), c.max() + 1)
+    return bbox
+
+
+def propagate(
+    a: np.ndarray,
+    weights: np.ndarray,
+    offsets: np.ndarray,
+    *,
+    ground_only: bool = True,
+    cells: tuple[np.ndarray, np.ndarray] | None = None,
+    bbox: np.ndarray | None = None,
+) -> np.ndarray:
+    """Shadow s of the voxel weights ``a`` for k suns (fast: summed-area tables, numba, one core).
+
+    s[k − q](r, c) = Σ_q w_q · Σ_{|p|, |p′| ≤ q} a[k](r − Δr_q − p, c − Δc_q − p′) (module docstring).
+
+    Parameters
+    ----------
+    a
+        (nz, ny, nx) voxel weights.
+    weights, offsets
+        (k, n_q) and (k, n_q, 2) from :func:`layer_kernels`; layers q ≥ n_q add nothing.
+    ground_only
+        Only the ground layer (k = 0) instead of every layer.
+    cells
+        (rows, cols) of the cells to compute; default all cells.
+    bbox
+        :func:`layer_bbox` of ``a`` when already known.
+
+    Returns
+    -------
+    (k, ny, nx), or (k, m) at m ``cells``, when ``ground_only``; else (k, nz, ny, nx) or (k, nz, m).
+    """
+    nz, ny, nx = a.shape
+    if cells is None:
+        rr, cc = np.divmod(np.arange(ny * nx, dtype=np.int64), nx)
+    else:
+        rr, cc = (np.ascontiguousarray(x, dtype=np.int64) for x in cells)
+    layers = np.zeros(1, dtype=np.int64) if ground_only else np.arange(nz, dtype=np.int64)
+    w = np.ascontiguousarray(weights, dtype=np.float64)
+    out = np.zeros((w.shape[0], len(layers), len(rr)))
+    _propagate_kernel(
+        np.ascontiguousarray(a, dtype=np.float32),
+        layer_bbox(a) if bbox is None else bbox,
+        w,
+        np.ascontiguousarray(offsets, dtype=np.int64),
+        layers,
+        rr,
+        cc,
+        out,
+    )
+    shape = (ny, nx) if cells is None else (len(rr),)
+    return out.reshape(w.shape[0], *shape) if ground_only else out.reshape(w.shape[0], nz, *shape)
+
+
+def propagate_reference(a: np.ndarray, weights: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(nz, ny, nx) shadow of one sun by the literal per-voxel pyramid loop (slow; small grids).
+
+    Every voxel (r, c, k) with a > 0 adds a·w_q to (r + Δr_q + p, c + Δc_q + p′, k − q) for
+    q = 0 … min(k, n_q − 1), |p|, |p′| ≤ q, inside the grid; ``weights`` (n_q,), ``offsets`` (n_q, 2).
+    """
+    ny, nx = a.shape[1:]
+    s = np.zeros(a.shape)
+    for k, r, c in zip(*np.nonzero(a), strict=True):
+        for q in range(min(k, len(weights) - 1) + 1):
+            for p in range(-q, q + 1):
+                for p2 in range(-q, q + 1):
+                    rr, cc = r + offsets[q][0] + p, c + offsets[q][1] + p2
+                    if 0 <= rr < ny and 0 <= cc < nx:
+                        s[k - q, rr, cc] += float(a[k, r, c]) * weights[q]
+    return s
+
+
+def building_shadow_raster(site: Site, grid: Grid, sun_vector: np.ndarray) -> np.ndarray:
+    """(rows, cols) bool: the ground at the pixel centre is in the shadow of a building.
+
+    The shadow of a prism of footprint P and height H is P swept along d = −H·(s_x, s_y)/s_z: the
+    union of P, P + d and the parallelogram of every ring edge (module docstring).
+    """
+    sx, sy, sz = (float(x) for x in sun_vector)
+    shapes: list[shapely.Geometry] = []
+    for region in site.regions_of("building"):
+        if not (region.height_m and region.height_m > 0):
+            continue
+        d = -region.height_m * np.array([sx, sy]) / sz
+        for poly in shapely.get_parts(region.footprint):
+            if poly.geom_type != "Polygon" or poly.area <= 0:
+                continue
+            shapes += [poly, shapely.transform(poly, lambda xy, d=d: xy + d)]
+            for ring in (poly.exterior, *poly.interiors):
+                xy = np.asarray(ring.coords)[:, :2]
+                quads = shapely.polygons(
+                    np.stack([xy[:-1], xy[1:], xy[1:] + d, xy[:-1] + d, xy[:-1]], axis=1)
+                )
+                shapes += list(quads[shapely.area(quads) > 1e-9])
+    if not shapes:
+        return np.zeros(grid.shape, dtype=bool)
+    burnt = rasterize(
+        ((g, 1) for g in shapes), out_shape=grid.shape, transform=grid.pixel_to_world, fill=0, dtype="uint8"
+    )
+    return burnt.astype(bool)
+
+
+def shade_under_crown(
+    a_m: float, b_m: float, c_m: float, k_shade: float, crown_base_ratio: float, config: ShadeConfig
+) -> float:
+    """Mean shade value min(s, C)/C over the ground cells under one crown (vertical sun, no buildings).
+
+    The crown stands at the centre of a cell; the cells whose centres lie inside its footprint
+    ellipse are averaged. Used to calibrate b (module docstring).
+    """
+    v = config.voxel_m
+    half = math.ceil(max(a_m, b_m) / v) + 1
+    side = (2 * half + 1) * v
+    grid = Grid.covering((-side / 2, -side / 2, side / 2, side / 2), v)
+    h = 0.5 * c_m * (1.0 - crown_base_ratio)
+    n_layers = max(1, math.ceil((c_m - 1e-9) / v))
+    a, bbox = voxelize_crowns(
+        np.array([[0.0, 0.0, c_m * crown_base_ratio + h]]),
+        np.array([[a_m, b_m, h]]),
+        np.array([-math.log1p(-min(k_shade, MAX_K_SHADE))]),
+        grid,
+        n_layers,
+        config.subsamples,
+    )
+    weights, offsets = layer_kernels(np.array([[0.0, 0.0, 1.0]]), n_layers, v, config.attenuation_b)
+    s = propagate(a, weights, offsets, bbox=bbox)[0]
+    xy = grid.pixel_to_world_xy(
+        np.stack(np.meshgrid(np.arange(grid.width_px) + 0.5, np.arange(grid.height_px) + 0.5), -1).reshape(
+            -1, 2
+        )
+    )
+    under = ((xy[:, 0] / a_m) ** 2 + (xy[:, 1] / b_m) ** 2 < 1.0).reshape(grid.shape)
+    return float(np.mean(np.minimum(s[under], config.capacity)) / config.capacity)
+
+
+class ShadeModel:
+    """Everything about path shade that depends on the site and the sun only; :meth:`evaluate` a scene.
+
+    Parameters
+    ----------
+    site, masks
+        The site (lot, buildings) and its rasters (``paths``, ``lot`` on ``masks.grid``).
+    sun
+        The sun hours (at least one).
+    config
+        Model constants.
+
+    Attributes
+    ----------
+    grid
+        Horizontal voxel grid (north-up, resolution v).
+    path_rows, path_cols, path_area_m2
+        (m,) path cells (voxel columns with path pixels inside the lot) and their path areas [m²].
+    building_path, building_all
+        (k, m) share of each path cell's path pixels, and (k, ny·nx) of each cell's pixels, in
+        building shadow per sun.
+    weights, offsets
+        (k, q_max + 1) layer weights and (k, q_max + 1, 2) offsets of the suns.
+    """
+
+    def __init__(self, site: Site, masks: Masks, sun: SunPath, config: ShadeConfig | None = None) -> None:
+        self.config = config = config or ShadeConfig()
+        if len(sun) == 0:
+            raise ConfigError(
+                f"shade: the sun is below the minimum elevation at every hour on {sun.date}; "
+                "choose another date or lower min_elevation_deg"
+            )
+        self.sun = sun
+        v = config.voxel_m
+        minx, miny, maxx, maxy = site.lot.bounds
+        p = config.pad_m
+        bounds = (
+            math.floor((minx - p) / v) * v,
+            math.floor((miny - p) / v) * v,
+            math.ceil((maxx + p) / v) * v,
+            math.ceil((maxy + p) / v) * v,
+        )
+        self.grid = grid = Grid.covering(bounds, v)
+        ny, nx = grid.shape
+        # every pixel of the masks raster → its voxel column (−1 outside the voxel grid)
+        rows_px, cols_px = np.indices(masks.grid.shape)
+        centres = masks.grid.pixel_to_world_xy(
+            np.column_stack([cols_px.ravel() + 0.5, rows_px.ravel() + 0.5])
+        )
+        r, c = grid.pixel_index(centres)
+        inside = (r >= 0) & (r < ny) & (c >= 0) & (c < nx)
+        cell_of_px = np.where(inside, r * nx + c, -1)
+        px_area = masks.grid.resolution_m**2
+        on_path = (masks.paths & masks.lot).ravel() & inside
+        path_cells, path_inverse, path_counts = np.unique(
+            cell_of_px[on_path], return_inverse=True, return_counts=True
+        )
+        self.path_rows, self.path_cols = np.divmod(path_cells.astype(np.int64), nx)
+        self.path_area_m2 = path_counts * px_area
+        all_counts = np.bincount(cell_of_px[inside], minlength=ny * nx)
+        k = len(sun)
+        self.building_path = np.zeros((k, len(path_cells)))
+        self.building_all = np.zeros((k, ny * nx), dtype=np.float32)
+        for i, vec in enumerate(sun.vectors):
+            shadow = building_shadow_raster(site, masks.grid, vec).ravel()
+            if len(path_cells):
+                self.building_path[i] = (
+                    np.bincount(path_inverse, weights=shadow[on_path], minlength=len(path_cells))
+                    / path_counts
+                )
+            shaded_px = np.bincount(cell_of_px[inside], weights=shadow[inside], minlength=ny * nx)
+            self.building_all[i] = np.divide(
+                shaded_px, all_counts, out=np.zeros(ny * nx), where=all_counts > 0
+            )
+        self.weights, self.offsets = layer_kernels(sun.vectors, config.n_layers, v, config.attenuation_b)
+
+    def voxel_weights(self, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+        """(a, bbox) of :func:`voxelize_crowns` for the scene's crowns, as tall as its highest crown."""
+        centre, axes, mu = crown_arrays(scene)
+        top_m = float(np.max(centre[:, 2] + axes[:, 2])) if len(centre) else 0.0
+        n_layers = min(max(1, math.ceil(top_m / self.config.voxel_m - 1e-9)), self.config.n_layers)
+        return voxelize_crowns(centre, axes, mu, self.grid, n_layers, self.config.subsamples)
+
+    def vegetation_shadow(self, a: np.ndarray, bbox: np.ndarray, full_field: bool = False) -> np.ndarray:
+        """(k, m) ground shadow s_veg at the path cells, or (k, ny·nx) at every cell if ``full_field``."""
+        cells = None if full_field else (self.path_rows, self.path_cols)
+        s = propagate(a, self.weights, self.offsets, cells=cells, bbox=bbox)
+        return s.reshape(len(self.sun), -1)
+
+    def score(self, s_path: np.ndarray, s_all: np.ndarray | None = None) -> ShadeResult:
+        """:class:`ShadeResult` from the vegetation shadow at the path cells (and at every cell for the
+        full field; otherwise the field holds the path cells only)."""
+        cap, theta = self.config.capacity, self.config.shaded_threshold
+        beta = self.building_path
+        veg = np.minimum(s_path, cap) / cap
+        value = beta + (1.0 - beta) * veg
+        shaded = beta + (1.0 - beta) * (veg >= theta)
+        area = self.path_area_m2
+        total = float(area.sum())
+        if total > 0:
+            by_hour, frac_by_hour = value @ area / total, shaded @ area / total
+        else:
+            by_hour = frac_by_hour = np.full(len(self.sun), np.nan)
+        ny, nx = self.grid.shape
+        path_mask = np.zeros(ny * nx, dtype=bool)
+        path_mask[self.path_rows * nx + self.path_cols] = True
+        if s_all is None:
+            field = np.full(ny * nx, np.nan, dtype=np.float32)
+            field[self.path_rows * nx + self.path_cols] = value.mean(axis=0)
+        else:
+            veg_all = np.minimum(s_all, cap) / cap
+            field = (self.building_all + (1.0 - self.building_all) * veg_all).mean(axis=0).astype(np.float32)
+        return ShadeResult(
+            path_shade=float(by_hour.mean()),
+            shaded_fraction=float(frac_by_hour.mean()),
+            hours=self.sun.hours.copy(),
+            path_shade_by_hour=by_hour,
+            shaded_fraction_by_hour=frac_by_hour,
+            field=field.reshape(ny, nx),
+            grid=self.grid,
+            path_mask=path_mask.reshape(ny, nx),
+            path_area_m2=total,
+        )
+
+    def evaluate(self, scene: Scene, full_field: bool = False) -> ShadeResult:
+        """Path shade of ``scene``: voxelise its crowns, propagate for every sun, score the paths.
+
+        ``full_field`` also computes the shade of every ground cell for pictures (slower).
+        """
+        a, bbox = self.voxel_weights(scene)
+        if not full_field:
+            return self.score(self.vegetation_shadow(a, bbox))
+        s_all = self.vegetation_shadow(a, bbox, full_field=True)
+        return self.score(s_all[:, self.path_rows * self.grid.width_px + self.path_cols], s_all)
