@@ -27,7 +27,9 @@ row), centre = mid-range, spread = range / 4; LAD is the median of the database'
 plants with the closest leaf display; k_bio the median of the same juvenile trees.
 
 k_ac, for every species, is the acoustic interaction fraction of its mesh (the mean fraction of
-rays that meet foliage, from the Monte-Carlo descriptors) over three mesh seeds.
+rays that meet foliage, from the Monte-Carlo descriptors) over three mesh seeds; s_rand and d_n are
+the means of the same descriptors over the same seeds, and (mu_x, mu_y, mu_z) is the mean of the
+three resultant directions μ, renormalised to unit length ((0, 0, 0) if the mean vanishes).
 """
 
 from __future__ import annotations
@@ -412,7 +414,8 @@ def shrub_rows(rows: list[dict[str, str]]) -> list[dict[str, object]]:
 
 
 def add_acoustics(row: dict[str, object]) -> None:
-    """k_ac = mean interaction fraction of the species' mesh over MESH_SEEDS (robust spread)."""
+    """k_ac = mean interaction fraction of the species' mesh over MESH_SEEDS (robust spread); s_rand,
+    d_n = means over the seeds; μ = the mean of the seeds' μ, renormalised."""
     form = TreeForm(
         str(row["crown_shape"]),
         float(row["a_m"]),
@@ -422,9 +425,16 @@ def add_acoustics(row: dict[str, object]) -> None:
         float(row["lad_m2_m3"]),
         float(row["trunk_diameter_m"]),  # type: ignore[arg-type]
     )
-    hits = np.array([cached_descriptors(tree_mesh(form, seed)).hit_fraction for seed in MESH_SEEDS])
+    desc = [cached_descriptors(tree_mesh(form, seed)) for seed in MESH_SEEDS]
+    hits = np.array([d.hit_fraction for d in desc])
     row["k_ac"] = float(hits.mean())
     row["k_ac_std"] = max(float(hits.std(ddof=1)), MIN_RELATIVE_STD * float(hits.mean()))
+    row["s_rand"] = float(np.mean([d.s_rand for d in desc]))
+    row["d_n"] = float(np.mean([d.d_n for d in desc]))
+    mu = np.mean([d.mu for d in desc], axis=0)
+    norm = float(np.linalg.norm(mu))
+    unit = mu / norm if norm > 0.0 else np.zeros(3)
+    row["mu_x"], row["mu_y"], row["mu_z"] = (float(v) for v in unit)
 
 
 COLUMNS = [
@@ -444,6 +454,11 @@ COLUMNS = [
     "k_bio_std_kg_m3",
     "k_ac",
     "k_ac_std",
+    "s_rand",
+    "d_n",
+    "mu_x",
+    "mu_y",
+    "mu_z",
     "crown_base_ratio",
     "trunk_diameter_m",
     "lad_m2_m3",

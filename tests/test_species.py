@@ -15,7 +15,13 @@ from greenscapes.cli import main
 from greenscapes.errors import InputError
 from greenscapes.plants.acoustic_descriptors import cached_descriptors
 from greenscapes.plants.meshes import crown_volume_m3, tree_mesh
-from greenscapes.plants.species import DEFAULT_TABLE, PLANT_CLASSES, Z_FIELDS, load_library
+from greenscapes.plants.species import (
+    ACOUSTIC_FIELDS,
+    DEFAULT_TABLE,
+    PLANT_CLASSES,
+    Z_FIELDS,
+    load_library,
+)
 from tests.paths import REPO, SHARED_DATA
 
 USDA = SHARED_DATA / "allometry" / "usda-urban-tree-database"
@@ -95,12 +101,25 @@ def test_every_species_mesh_matches_its_z(name: str) -> None:
 
 
 def test_k_ac_is_the_mesh_interaction_fraction(tmp_path: Path) -> None:
+    """k_ac, s_rand, d_n and μ of one species are the seed means of its mesh descriptors."""
     lib = load_library()
-    sp = lib.species[lib.index("Tilia cordata")]
-    hits = [
-        cached_descriptors(tree_mesh(sp.form(), seed), cache_dir=tmp_path).hit_fraction for seed in (0, 1, 2)
-    ]
-    assert np.mean(hits) == pytest.approx(sp.z_mean[5], rel=1e-3)
+    j = lib.index("Tilia cordata")
+    sp = lib.species[j]
+    desc = [cached_descriptors(tree_mesh(sp.form(), seed), cache_dir=tmp_path) for seed in (0, 1, 2)]
+    assert np.mean([d.hit_fraction for d in desc]) == pytest.approx(sp.z_mean[5], rel=1e-3)
+    assert np.mean([d.s_rand for d in desc]) == pytest.approx(sp.s_rand, rel=1e-3)
+    assert np.mean([d.d_n for d in desc]) == pytest.approx(sp.d_n, rel=1e-3)
+    mu = np.mean([d.mu for d in desc], axis=0)
+    np.testing.assert_allclose(sp.mu, mu / np.linalg.norm(mu), atol=1e-3)
+    np.testing.assert_array_equal(lib.acoustic[j], [sp.s_rand, sp.d_n, *sp.mu])
+
+
+def test_acoustic_descriptor_columns_are_physical() -> None:
+    lib = load_library()
+    assert lib.acoustic.shape == (len(lib), len(ACOUSTIC_FIELDS))
+    assert np.all((lib.acoustic[:, :2] >= 0) & (lib.acoustic[:, :2] <= 1))  # s_rand, d_n
+    np.testing.assert_allclose(np.linalg.norm(lib.acoustic[:, 2:], axis=1), 1.0, atol=2e-3)
+    assert not lib.acoustic.flags.writeable
 
 
 def test_species_command_json(capsys: pytest.CaptureFixture[str]) -> None:
