@@ -41,6 +41,19 @@ def _positive(name: str):
     return parse
 
 
+def _count(name: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a whole number, got {text!r}") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be at least 1, got {text!r}")
+        return value
+
+    return parse
+
+
 def _non_negative(text: str) -> float:
     try:
         value = float(text)
@@ -112,6 +125,33 @@ def build_parser() -> argparse.ArgumentParser:
     propose.add_argument("--out", type=Path, required=True, help="output folder")
     propose.add_argument("--resolution", type=_positive("--resolution"), help="metres per pixel")
     propose.add_argument(
+        "--proposals",
+        type=_count("--proposals"),
+        default=1,
+        help="style proposals kept side by side, seeds seed … seed+K−1 (default: %(default)s)",
+    )
+    vlm = propose.add_argument_group("VLM backends (pip install 'greenscapes[vlm]'; see the README)")
+    vlm.add_argument(
+        "--backend",
+        choices=("offline", "gemini", "openai"),
+        default="offline",
+        help="who paints the proposal (default: %(default)s)",
+    )
+    vlm.add_argument("--image-model", help="image-editing model (gemini default: gemini-2.5-flash-image)")
+    vlm.add_argument("--annotation-model", help="model of the box / dot / viewpoint passes")
+    vlm.add_argument("--base-url", help="endpoint, e.g. http://localhost:11434/v1 for a local server")
+    vlm.add_argument(
+        "--openai-image-edit",
+        action="store_true",
+        default=None,
+        help="the OpenAI-compatible endpoint implements /images/edits: let it paint",
+    )
+    vlm.add_argument("--vlm-timeout", type=_positive("--vlm-timeout"), help="per-request timeout [s] (60)")
+    vlm.add_argument("--vlm-attempts", type=_count("--vlm-attempts"), help="attempts per pass (3)")
+    vlm.add_argument(
+        "--vlm-config", type=Path, help="VLM config file (default: ~/.config/greenscapes/vlm.toml)"
+    )
+    propose.add_argument(
         "--margin", type=_non_negative, default=SiteConfig().margin_m, help="context kept around the lot [m]"
     )
 
@@ -176,6 +216,20 @@ def _print_metrics(metrics: dict[str, Any]) -> None:
     Console().print(table)
 
 
+def _print_proposal(record: dict[str, Any], prefix: str) -> None:
+    """One line: the style (or source), the backend, counts per class and the style descriptors."""
+    style = record["style"]["name"] if record["style"] else record["source"]
+    note = "" if not record["style"] or record["style"]["matched_prompt"] else " (no style named; default)"
+    proposer = record.get("proposer")
+    by = f" [{proposer['backend']}]" if proposer and proposer["backend"] != "offline" else ""
+    counts = ", ".join(f"{k} {v}" for k, v in record["counts"].items())
+    d = record["style_descriptors"]
+    print(
+        f"{prefix}style {style}{note}{by}: {counts}; orientation entropy {d['orientation_entropy']:.2f}, "
+        f"linearity {d['linearity_pct']:.1f} %"
+    )
+
+
 def _format(value: object) -> str:
     return f"{value:,}" if isinstance(value, (int, float)) else str(value or "—")
 
@@ -218,9 +272,20 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "propose":
         from greenscapes.layout.styles import parse_mix
+        from greenscapes.layout.vlm_config import VlmSettings
 
         if not (args.prompt or args.sketch or args.boxes or args.prior):
             raise ConfigError("propose: give --prompt, --sketch, --boxes or --prior")
+        vlm = VlmSettings(
+            backend=args.backend,
+            image_model=args.image_model,
+            annotation_model=args.annotation_model,
+            base_url=args.base_url,
+            image_edit=args.openai_image_edit,
+            timeout_s=args.vlm_timeout,
+            attempts=args.vlm_attempts,
+            config_file=args.vlm_config,
+        )
         request = pipeline.ProposeRequest(
             prompt=args.prompt,
             seed=args.seed,
@@ -230,22 +295,14 @@ def _run(args: argparse.Namespace) -> int:
             density_factor=args.density,
             spacing_m=args.spacing,
             mix=parse_mix(args.mix) if args.mix else None,
+            proposals=args.proposals,
+            vlm=vlm,
         )
         config = SiteConfig(margin_m=args.margin, resolution_m=args.resolution)
-        record = pipeline.run_propose(args.file, args.lot, request, args.out, config)
+        records = pipeline.run_propose(args.file, args.lot, request, args.out, config)
         if not args.quiet:
-            style = record["style"]["name"] if record["style"] else record["source"]
-            note = (
-                ""
-                if not record["style"] or record["style"]["matched_prompt"]
-                else " (no style named; default)"
-            )
-            counts = ", ".join(f"{k} {v}" for k, v in record["counts"].items())
-            d = record["style_descriptors"]
-            print(
-                f"style {style}{note}: {counts}; orientation entropy {d['orientation_entropy']:.2f}, "
-                f"linearity {d['linearity_pct']:.1f} %"
-            )
+            for i, record in enumerate(records, start=1):
+                _print_proposal(record, f"proposal {i}: " if len(records) > 1 else "")
             print(f"wrote {args.out}")
         return 0
     if args.command == "evaluate":

@@ -21,3 +21,7 @@ class ConfigError(GreenscapesError):
 
 class OutputError(GreenscapesError):
     """The output location cannot be written."""
+
+
+class ProposerError(GreenscapesError):
+    """A layout proposer (a VLM backend) failed or returned a reply that does not validate."""

@@ -2,27 +2,35 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from importlib.resources import files
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
 
 from greenscapes.config import SiteConfig
-from greenscapes.errors import InputError
+from greenscapes.errors import ConfigError, InputError
 from greenscapes.export.geojson import site_features, write_feature_collection
 from greenscapes.export.manifest import manifest
 from greenscapes.export.outdir import check_output_dir, staged_output, write_json
 from greenscapes.export.rasters import write_masks_geotiff, write_png
 from greenscapes.layout.instances import Instances
+from greenscapes.layout.vlm_config import VlmSettings
 from greenscapes.plants.species import PLANT_CLASSES
 from greenscapes.site.lot import LotSpec
 from greenscapes.site.raster import Masks, conditioning_image, rasterize_site
 from greenscapes.site.read import read_features
 from greenscapes.site.site import Site, build_site
 from greenscapes.site.summary import site_summary
+
+if TYPE_CHECKING:
+    from greenscapes.layout.viewpoints import Viewpoints
+    from greenscapes.layout.vlm_config import Backend
+    from greenscapes.scene import Scene
 
 #: The embedded demo: Vanha kirkkopuisto, Helsinki, clipped from OpenStreetMap
 #: (© OpenStreetMap contributors, ODbL 1.0) by scripts/make_demo_site.py.
@@ -115,7 +123,11 @@ def run_species_show(name: str, out_dir: Path, seed: int = 0) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class ProposeRequest:
-    """What ``greenscapes propose`` asks for."""
+    """What ``greenscapes propose`` asks for.
+
+    ``proposals`` is K, the number of style proposals kept side by side (seeds seed … seed + K − 1);
+    ``vlm`` names the proposer backend (offline by default) and its settings.
+    """
 
     prompt: str
     seed: int = 0
@@ -125,10 +137,17 @@ class ProposeRequest:
     density_factor: float | None = None
     spacing_m: float | None = None
     mix: dict[str, float] | None = None
+    proposals: int = 1
+    vlm: VlmSettings = field(default_factory=VlmSettings)
+
+    @property
+    def styled(self) -> bool:
+        """Whether the proposal comes from a style (not from a sketch, boxes or the existing trees)."""
+        return self.sketch is None and self.boxes is None and self.prior is None
 
 
 def _read_sketch(path: Path, shape: tuple[int, int]) -> np.ndarray:
-    """A user's drawing in the palette, as (rows, cols, 3) uint8, the size of the site raster."""
+    """A user's drawing in the palette on site.png, as (rows, cols, 3) uint8, the size of the site raster."""
     from PIL import Image, UnidentifiedImageError
 
     try:
@@ -146,26 +165,78 @@ def _read_sketch(path: Path, shape: tuple[int, int]) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _Proposed:
-    """Instances of a proposal (pixel space), the picture they come from, where they come from."""
+    """Instances of a proposal (pixel space), the picture they come from, where they come from,
+    and its own viewpoints (None: the path network's)."""
 
     image: np.ndarray
     instances: Instances
     species: np.ndarray | None  # known species (existing trees), −1 unknown
     source: str
     record: dict[str, Any]
+    viewpoints: Viewpoints | None = None
 
 
-def _propose_instances(request: ProposeRequest, loaded: LoadedSite, base: np.ndarray) -> _Proposed:
-    """Instances from the style engine, a sketch, VLM boxes or the existing trees (--prior)."""
+def _on_grass(instances: Instances, masks: Masks) -> tuple[Instances, int]:
+    """The instances whose centre lies on editable grass, and how many were dropped."""
+    cols, rows = np.floor(instances.uv_px).astype(np.int64).T
+    inside_raster = (rows >= 0) & (rows < masks.grid.height_px) & (cols >= 0) & (cols < masks.grid.width_px)
+    on_grass = np.zeros(len(instances), dtype=bool)
+    on_grass[inside_raster] = masks.editable[rows[inside_raster], cols[inside_raster]]
+    return instances.subset(on_grass), int(np.count_nonzero(~on_grass))
+
+
+def _styled_proposals(
+    request: ProposeRequest,
+    loaded: LoadedSite,
+    base: np.ndarray,
+    backend: Backend | None,
+    warn: Callable[[str], None],
+) -> list[_Proposed]:
+    """K proposals of the prompt's style from the offline engine or a VLM backend."""
     from greenscapes.layout.context import build_context
+    from greenscapes.layout.styles import resolve_style
+    from greenscapes.layout.vlm import ProposalInputs, make_proposer, propose_many
+
+    masks = loaded.masks
+    resolution = resolve_style(request.prompt, request.density_factor, request.spacing_m, request.mix)
+    style = resolution.style
+    inputs = ProposalInputs(masks, base, build_context(loaded.site, masks), style)
+    out = []
+    for candidate in propose_many(make_proposer(backend, warn), inputs, request.seed, request.proposals):
+        instances, dropped = _on_grass(candidate.instances, masks)
+        used = candidate.record["backend"]
+        record = {
+            "seed": candidate.record["seed"],
+            "style": style.to_json() | {"matched_prompt": resolution.matched},
+            "layer_counts": None
+            if candidate.layer_counts is None
+            else [list(c) for c in candidate.layer_counts],
+            "proposer": candidate.record,
+            "dropped_off_grass": dropped,
+        }
+        source = f"style:{style.name}" if used == "offline" else f"{used}:style:{style.name}"
+        out.append(_Proposed(candidate.image, instances, None, source, record, candidate.viewpoints))
+    return out
+
+
+def _propose_instances(
+    request: ProposeRequest,
+    loaded: LoadedSite,
+    base: np.ndarray,
+    backend: Backend | None,
+    warn: Callable[[str], None],
+) -> list[_Proposed]:
+    """Instances from the style engine or a VLM (K of them), a sketch, VLM boxes or the existing
+    trees (--prior)."""
     from greenscapes.layout.existing import instances_from_trees, read_inventory
     from greenscapes.layout.extract import extract_instances, instances_from_boxes
-    from greenscapes.layout.procedural import paint, propose
-    from greenscapes.layout.styles import resolve_style
+    from greenscapes.layout.procedural import paint
     from greenscapes.plants.species import load_library
     from greenscapes.site.geojson import load_json
 
     site, masks = loaded.site, loaded.masks
+    if request.styled:
+        return _styled_proposals(request, loaded, base, backend, warn)
     if request.prior is not None:
         if request.prior == "existing":
             trees, source = list(site.trees), "existing:osm"
@@ -176,54 +247,55 @@ def _propose_instances(request: ProposeRequest, loaded: LoadedSite, base: np.nda
         found = instances_from_trees(inside, load_library(), source)
         res = masks.grid.resolution_m
         inst = Instances(found.cls, masks.grid.world_to_pixel(found.xy_m), found.radius_m / res)
-        return _Proposed(paint(base, masks.editable, inst), inst, found.species, source, {"style": None})
-    if request.sketch is not None or request.boxes is not None:
-        image = base if request.sketch is None else _read_sketch(request.sketch, masks.grid.shape)
-        named = request.sketch or request.boxes
-        assert named is not None
-        source = f"{'sketch' if request.sketch else 'boxes'}:{named.name}"
-        record: dict[str, Any] = {"style": None}
-    else:
-        resolution = resolve_style(request.prompt, request.density_factor, request.spacing_m, request.mix)
-        proposal = propose(build_context(site, masks), base, resolution.style, request.seed)
-        image, source = proposal.image, f"style:{resolution.style.name}"
-        record = {
-            "style": resolution.style.to_json() | {"matched_prompt": resolution.matched},
-            "layer_counts": [list(c) for c in proposal.layer_counts],
-        }
+        record = {"seed": request.seed, "style": None}
+        return [_Proposed(paint(base, masks.editable, inst), inst, found.species, source, record)]
+    image = base if request.sketch is None else _read_sketch(request.sketch, masks.grid.shape)
+    named = request.sketch or request.boxes
+    assert named is not None
+    source = f"{'sketch' if request.sketch else 'boxes'}:{named.name}"
     if request.boxes is not None:
         instances = instances_from_boxes(load_json(request.boxes), masks.grid.shape, source)
         image = paint(image, masks.editable, instances)
     else:
         instances = extract_instances(image, unknown=~masks.editable)
-    cols, rows = np.floor(instances.uv_px).astype(np.int64).T
-    inside_raster = (rows >= 0) & (rows < masks.grid.height_px) & (cols >= 0) & (cols < masks.grid.width_px)
-    on_grass = np.zeros(len(instances), dtype=bool)
-    on_grass[inside_raster] = masks.editable[rows[inside_raster], cols[inside_raster]]
-    record["dropped_off_grass"] = int(np.count_nonzero(~on_grass))
-    return _Proposed(image, instances.subset(on_grass), None, source, record)
+    kept, dropped = _on_grass(instances, masks)
+    return [
+        _Proposed(
+            image, kept, None, source, {"seed": request.seed, "style": None, "dropped_off_grass": dropped}
+        )
+    ]
 
 
-def run_propose(path: Path | None, lot: str | None, request: ProposeRequest, out_dir: Path,
-                config: SiteConfig) -> dict[str, Any]:  # fmt: skip
-    """``greenscapes propose``: a layout proposal, its instances, viewpoints and descriptors,
-    repaired into a feasible scene (layout.geojson, scene.glb, repair.json)."""
-    from greenscapes.export.geojson import instance_features, layout_features
-    from greenscapes.export.gltf import write_scene_glb
-    from greenscapes.export.pictures import overlay_picture
+def _warn_stderr(message: str) -> None:
+    """One warning line on stderr."""
+    print(f"greenscapes: warning: {' '.join(message.split())}", file=sys.stderr)
+
+
+@dataclass(frozen=True)
+class _Built:
+    """A proposal made feasible and built: what its output folder needs."""
+
+    proposed: _Proposed
+    viewpoints: Viewpoints
+    scene: Scene
+    record: dict[str, Any]
+    repair_record: dict[str, Any]
+    instances_geojson: list[dict[str, Any]]
+
+
+def _build(
+    proposed: _Proposed, loaded: LoadedSite, request: ProposeRequest, viewpoints: Viewpoints
+) -> _Built:
+    """Repair a proposal (existing trees stay as mapped), build its scene, describe it."""
+    from greenscapes.export.geojson import instance_features
     from greenscapes.layout.repair import RepairField, repair
-    from greenscapes.layout.viewpoints import choose_viewpoints, viewpoints_geojson_features
     from greenscapes.plants.species import load_library
     from greenscapes.scene import StaticScene, build_scene
     from greenscapes.sim.style_metrics import style_descriptors
 
-    check_output_dir(out_dir)
-    loaded = load_site(path, lot, config)
     site, masks = loaded.site, loaded.masks
-    base = conditioning_image(masks)
-    proposed = _propose_instances(request, loaded, base)
     instances, source = proposed.instances, proposed.source
-    viewpoints = choose_viewpoints(site, masks)
+    viewpoints = proposed.viewpoints or viewpoints
     xy = instances.xy_m(masks.grid)
     radius_m = instances.radius_m(masks.grid)
     lonlat = site.frame.local_to_lonlat(xy) if len(xy) else np.zeros((0, 2))
@@ -243,36 +315,100 @@ def run_propose(path: Path | None, lot: str | None, request: ProposeRequest, out
         repair_record = {"skipped": "existing vegetation is kept as mapped", "kept": len(instances)}
     static = StaticScene(site, masks, viewpoints, load_library())
     species = None if proposed.species is None else proposed.species[keep]
-    scene = build_scene(positions[keep], radius_m[keep], instances.cls[keep], static, request.seed, species)
-    record = (
-        {"seed": request.seed}
-        | proposed.record
-        | {
-            "prompt": request.prompt,
-            "source": source,
-            "counts": instances.counts(),
-            "style_descriptors": style_descriptors(lonlat),
-            "viewpoints": len(viewpoints.xy_m),
-            "scene_instances": len(scene),
-        }
-    )
+    seed = int(proposed.record["seed"])
+    scene = build_scene(positions[keep], radius_m[keep], instances.cls[keep], static, seed, species)
+    record = proposed.record | {
+        "prompt": request.prompt,
+        "source": source,
+        "counts": instances.counts(),
+        "style_descriptors": style_descriptors(lonlat),
+        "viewpoints": len(viewpoints.xy_m),
+        "viewpoints_from": "path network" if proposed.viewpoints is None else "vlm",
+        "scene_instances": len(scene),
+    }
     instances_geojson = instance_features(lonlat, instances.cls, radius_m, source)
+    return _Built(proposed, viewpoints, scene, record, repair_record, instances_geojson)
+
+
+def _write_proposal(folder: Path, built: _Built, loaded: LoadedSite, base: np.ndarray) -> None:
+    """The files of one proposal: pictures, instances, viewpoints, layout, scene, records."""
+    from greenscapes.export.geojson import layout_features
+    from greenscapes.export.gltf import write_scene_glb
+    from greenscapes.export.pictures import overlay_picture
+    from greenscapes.layout.viewpoints import viewpoints_geojson_features
+
+    grid = loaded.masks.grid
+    write_png(folder / "proposal.png", built.proposed.image)
+    overlay_picture(base, built.proposed.instances, built.viewpoints, grid, folder / "proposal_overlay.png")
+    write_feature_collection(folder / "instances.geojson", built.instances_geojson)
+    write_feature_collection(
+        folder / "viewpoints.geojson", viewpoints_geojson_features(built.viewpoints, loaded.site.frame)
+    )
+    write_feature_collection(folder / "layout.geojson", layout_features(built.scene))
+    write_scene_glb(built.scene, folder / "scene.glb")
+    write_json(folder / "repair.json", built.repair_record)
+    write_json(folder / "proposal.json", built.record)
+
+
+def _summary_row(folder: str, record: dict[str, Any]) -> dict[str, Any]:
+    """One proposal's line in proposals.json."""
+    proposer = record.get("proposer") or {}
+    keys = ("seed", "source", "counts", "style_descriptors", "scene_instances")
+    return {"folder": folder, "backend": proposer.get("backend"), **{k: record[k] for k in keys}}
+
+
+def run_propose(
+    path: Path | None,
+    lot: str | None,
+    request: ProposeRequest,
+    out_dir: Path,
+    config: SiteConfig,
+    warn: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
+    """``greenscapes propose``: layout proposals, their instances, viewpoints and descriptors,
+    repaired into feasible scenes (layout.geojson, scene.glb, repair.json).
+
+    One proposal writes its files into ``out_dir`` beside the site files; K > 1 write
+    ``proposal_1/`` … ``proposal_K/`` (the same files each) and ``proposals.json`` (one line per
+    proposal). The backend is checked (key, SDK, endpoint) before the site is read. ``warn``
+    receives the fallback warnings (default: one line each on stderr). Returns the proposal
+    records (proposal.json).
+    """
+    from greenscapes.layout.viewpoints import choose_viewpoints
+    from greenscapes.layout.vlm_config import resolve_backend
+
+    check_output_dir(out_dir)
+    if request.proposals < 1:
+        raise ConfigError(f"--proposals must be at least 1, got {request.proposals}")
+    if not request.styled and (request.proposals > 1 or request.vlm.backend != "offline"):
+        raise ConfigError(
+            "--proposals and --backend apply to style proposals, not to --sketch, --boxes or --prior"
+        )
+    backend = resolve_backend(request.vlm) if request.styled else None
+    loaded = load_site(path, lot, config)
+    base = conditioning_image(loaded.masks)
+    proposals = _propose_instances(request, loaded, base, backend, warn or _warn_stderr)
+    viewpoints = choose_viewpoints(loaded.site, loaded.masks)
+    built = [_build(p, loaded, request, viewpoints) for p in proposals]
+    folders = [""] if len(built) == 1 else [f"proposal_{i}" for i in range(1, len(built) + 1)]
     with staged_output(out_dir) as stage:
         write_site(stage, loaded)
-        write_png(stage / "proposal.png", proposed.image)
-        overlay_picture(base, instances, viewpoints, masks.grid, stage / "proposal_overlay.png")
-        write_feature_collection(stage / "instances.geojson", instances_geojson)
-        write_feature_collection(
-            stage / "viewpoints.geojson", viewpoints_geojson_features(viewpoints, site.frame)
-        )
-        write_feature_collection(stage / "layout.geojson", layout_features(scene))
-        write_scene_glb(scene, stage / "scene.glb")
-        write_json(stage / "repair.json", repair_record)
-        write_json(stage / "proposal.json", record)
+        for name, b in zip(folders, built, strict=True):
+            (stage / name).mkdir(exist_ok=True)
+            _write_proposal(stage / name, b, loaded, base)
+        if len(built) > 1:
+            write_json(
+                stage / "proposals.json",
+                {"proposals": [_summary_row(n, b.record) for n, b in zip(folders, built, strict=True)]},
+            )
         named = [Path(request.prior)] if request.prior not in (None, "existing") else []
-        inputs = [site.source, *named] + [p for p in (request.sketch, request.boxes) if p is not None]
-        write_json(stage / "manifest.json", manifest("propose", request, inputs, seed=request.seed))
-    return record
+        inputs = [loaded.site.source, *named] + [p for p in (request.sketch, request.boxes) if p is not None]
+        record = manifest("propose", request, inputs, seed=request.seed)
+        if request.styled:
+            record["proposer"] = backend.describe() if backend else {"backend": "offline"}
+            record["proposals"] = [b.record["proposer"] for b in built]
+        write_json(stage / "manifest.json", record)
+    return [b.record for b in built]
 
 
 def run_evaluate(
