@@ -254,3 +254,15 @@ def test_scene_render_all() -> None:
     k = 300
     origins = np.column_stack([vp.xy_m[rng.integers(0, 2, k)], np.full(k, 1.6)])
     _assert_same(geom, origins, _unit(rng.normal(size=(k, 3))))
+
+
+def test_first_hit_distance() -> None:
+    """Down to the ground 1.6 m; into a sphere of radius 2 centred 10 m east at eye height: 8 m; up: ∞."""
+    geom = RayGeometry.from_arrays(np.array([[10.0, 0.0, 1.6]]), np.array([[2.0, 2.0, 2.0]]), np.array([0.3]),
+                                   np.zeros(1), np.zeros(1), *EMPTY)  # fmt: skip
+    dirs = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    for first_hit in (False, True):
+        dist = np.empty(3)
+        cls, _, _ = cast_rays(geom, np.array([0.0, 0.0, 1.6]), dirs, first_hit=first_hit, distance_m=dist)
+        assert cls.tolist() == [GROUND, VEGETATION, SKY]
+        np.testing.assert_allclose(dist, [1.6, 8.0, np.inf])

@@ -10,6 +10,7 @@ from greenscapes.sim.skyline import (
     skyline_metrics,
     skyline_profile,
     target_fit,
+    user_target,
 )
 
 SKY, VEGETATION, BUILDING, GROUND = 0, 1, 2, 3
@@ -142,3 +143,18 @@ def test_skyline_metrics() -> None:
     assert m["periodicity"] > 0.8 and m["wavelength_px"] == pytest.approx(40.0, rel=0.05)
     flat = skyline_metrics(_from_profile(np.full(W, 100)))
     assert flat == {"flatness": 1.0, "periodicity": 0.0, "wavelength_px": 0.0, "fit": 0.0}
+
+
+def test_a_target_given_as_numbers_is_resampled_across_the_view() -> None:
+    """Heights at k points, up positive, become the row profile of a skyline with those heights."""
+    heights = np.array([0.0, 30.0, 0.0, 30.0, 0.0])
+    t = user_target(heights, W)
+    x = (np.arange(W) + 0.5) / W * 4.0
+    np.testing.assert_allclose(t, -np.interp(x, np.arange(5), heights))
+    # a skyline drawing exactly that zig-zag (offset 120 rows down) fits it perfectly, its mirror does not
+    rows = np.round(120.0 + t).astype(int)
+    assert skyline_metrics(_from_profile(rows + 1), heights)["fit"] > 0.97
+    assert skyline_metrics(_from_profile(np.round(120.0 - t).astype(int) + 1), heights)["fit"] < 0.1
+    for bad in ([1.0], [0.0, np.nan]):
+        with pytest.raises(ValueError, match="two finite"):
+            user_target(np.array(bad), W)

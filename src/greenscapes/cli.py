@@ -156,7 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
 
     evaluate = sub.add_parser(
-        "evaluate", parents=[common], help="score a layout: views, sky view factor, skyline"
+        "evaluate",
+        parents=[common],
+        help="score a layout: views, sky view factor, skyline, shade, acoustics, biomass",
     )
     evaluate.add_argument("layout", type=Path, help="layout.geojson from 'greenscapes propose'")
     evaluate.add_argument("--site", type=Path, help="the site's OSM or GeoJSON file; default: the demo site")
@@ -165,6 +167,15 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument(
         "--margin", type=_non_negative, default=SiteConfig().margin_m, help="context kept [m]"
     )
+    evaluate.add_argument(
+        "--skyline-target",
+        type=Path,
+        help="target skyline: heights [px] across the view, a text or JSON list",
+    )
+    evaluate.add_argument(
+        "--source", help="noise source 'x,y' in the site's local metres (default: main road)"
+    )
+    evaluate.add_argument("--date", help="sun path date YYYY-MM-DD (default: the summer solstice)")
 
     sub.add_parser("styles", parents=[common], help="list the style templates")
 
@@ -201,19 +212,38 @@ def _print_species(as_json: bool) -> None:
     Console(width=140).print(table)
 
 
+def _point(option: str, text: str | None) -> tuple[float, float] | None:
+    """'x,y' → (x, y) [m]; a malformed value is a ConfigError naming the option."""
+    if text is None:
+        return None
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(f"{option}: expected 'x,y' in metres, got {text!r}") from None
+    return x, y
+
+
 def _print_metrics(metrics: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
 
     keys = ("svf", "skyline_flatness", "skyline_periodicity", "skyline_fit")
-    table = Table(title=f"metrics of {metrics['instances']} instances")
+    table = Table(title=f"views of {metrics['instances']} instances")
     table.add_column("viewpoint")
     for key in keys:
         table.add_column(key, justify="right")
     for v in metrics["viewpoints"]:
         table.add_row(str(v["index"]), *(f"{v[k]:.3f}" for k in keys))
     table.add_row("mean", *(f"{metrics[k]:.3f}" for k in keys), style="bold")
-    Console().print(table)
+    console = Console()
+    console.print(table)
+    scene = Table(title="scene", show_header=False)
+    scene.add_row("path shade (mean over the sun hours)", f"{metrics['path_shade']:.3f}")
+    scene.add_row("shaded fraction of the paths", f"{metrics['shaded_fraction']:.3f}")
+    scene.add_row("acoustic excess attenuation (energy mean), dB", f"{metrics['acoustic_db']:.2f}")
+    scene.add_row("receivers, dB", " ".join(f"{r['attenuation_db']:.1f}" for r in metrics["receivers"]))
+    scene.add_row("biomass, kg", f"{metrics['biomass_kg']:,.0f}")
+    console.print(scene)
 
 
 def _print_proposal(record: dict[str, Any], prefix: str) -> None:
@@ -306,8 +336,11 @@ def _run(args: argparse.Namespace) -> int:
             print(f"wrote {args.out}")
         return 0
     if args.command == "evaluate":
+        evaluation = pipeline.EvaluateRequest(
+            args.layout, args.skyline_target, _point("--source", args.source), args.date
+        )
         metrics = pipeline.run_evaluate(
-            args.layout, args.site, args.lot, args.out, SiteConfig(margin_m=args.margin)
+            evaluation, args.site, args.lot, args.out, SiteConfig(margin_m=args.margin)
         )
         if not args.quiet:
             _print_metrics(metrics)

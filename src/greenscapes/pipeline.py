@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -411,57 +413,115 @@ def run_propose(
     return [b.record for b in built]
 
 
-def run_evaluate(
-    layout: Path, path: Path | None, lot: str | None, out_dir: Path, config: SiteConfig
-) -> dict[str, Any]:
-    """``greenscapes evaluate``: views, sky view factor and skyline of a layout on its site."""
-    from PIL import Image
+@dataclass(frozen=True)
+class EvaluateRequest:
+    """What ``greenscapes evaluate`` asks for besides the site: the layout, an optional skyline
+    target profile file, an optional source point (x_m, y_m) and an optional date (ISO)."""
 
+    layout: Path
+    skyline_target: Path | None = None
+    source_m: tuple[float, float] | None = None
+    date: str | None = None
+
+
+def read_profile(path: Path) -> tuple[float, ...]:
+    """Numbers from a text file (separated by commas, blanks or new lines) or a JSON list."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the target profile ({exc.strerror})") from None
+    try:
+        values = json.loads(text) if text.lstrip().startswith("[") else text.replace(",", " ").split()
+        numbers = tuple(float(v) for v in values)
+    except (ValueError, TypeError):
+        raise InputError(f"{path}: the target profile must be a list of numbers") from None
+    if len(numbers) < 2 or not all(math.isfinite(v) for v in numbers):
+        raise InputError(f"{path}: the target profile needs at least two finite numbers")
+    return numbers
+
+
+def run_evaluate(
+    request: EvaluateRequest, path: Path | None, lot: str | None, out_dir: Path, config: SiteConfig
+) -> dict[str, Any]:
+    """``greenscapes evaluate``: every surrogate of a layout on its site (metrics.json) and the
+    pictures: per viewpoint the fisheye and eye-level views (segmentation and shaded), the path-shade
+    map and the acoustic ear-height slice."""
+    from greenscapes.evaluate import Evaluator, EvaluatorConfig
     from greenscapes.layout.from_layout import read_layout
     from greenscapes.layout.viewpoints import choose_viewpoints
     from greenscapes.plants.species import load_library
-    from greenscapes.report.plots import eye_level_picture, segmentation_picture
     from greenscapes.scene import StaticScene
-    from greenscapes.sim.raycast import RayGeometry
-    from greenscapes.sim.sky import sky_view_factor
-    from greenscapes.sim.skyline import detrend, skyline_metrics, skyline_profile, target_profile
-    from greenscapes.sim.views import render_all
+    from greenscapes.sim.sun import SunConfig
 
     check_output_dir(out_dir)
+    target = None if request.skyline_target is None else read_profile(request.skyline_target)
     loaded = load_site(path, lot, config)
     static = StaticScene(
         loaded.site, loaded.masks, choose_viewpoints(loaded.site, loaded.masks), load_library()
     )
-    scene = read_layout(layout, static)
-    buffers = render_all(RayGeometry.from_scene(scene), static.viewpoints)
-    per_view = []
-    for b in buffers:
-        sky = skyline_metrics(b["eye_cls"])
-        per_view.append({
-            "svf": sky_view_factor(b["fisheye_transmittance"]),
-            "skyline_flatness": sky["flatness"],
-            "skyline_periodicity": sky["periodicity"],
-            "skyline_wavelength_px": sky["wavelength_px"],
-            "skyline_fit": sky["fit"],
-        })  # fmt: skip
-    metrics: dict[str, Any] = {
-        key: float(np.mean([v[key] for v in per_view]))
-        for key in ("svf", "skyline_flatness", "skyline_periodicity", "skyline_fit")
-    }
-    metrics |= {"instances": len(scene), "viewpoints": [
+    scene = read_layout(request.layout, static)
+    eval_config = EvaluatorConfig(sun=SunConfig(date=request.date), source_m=request.source_m,
+                                  skyline_target=target)  # fmt: skip
+    evaluator = Evaluator(static, eval_config)
+    result = evaluator.evaluate(scene)
+    vp = static.viewpoints
+    metrics: dict[str, Any] = result.to_json() | {"instances": len(scene), "viewpoints": [
         {"index": i, "x_m": float(xy[0]), "y_m": float(xy[1]), "azimuth_deg": float(az), **v}
-        for i, (xy, az, v) in enumerate(zip(static.viewpoints.xy_m, static.viewpoints.azimuth_deg, per_view,
-                                            strict=True))
+        for i, (xy, az, v) in enumerate(zip(vp.xy_m, vp.azimuth_deg, result.per_view, strict=True))
     ]}  # fmt: skip
+    inputs = [
+        loaded.site.source,
+        request.layout,
+        *([request.skyline_target] if request.skyline_target else []),
+    ]
     with staged_output(out_dir) as stage:
-        for i, b in enumerate(buffers):
-            Image.fromarray(segmentation_picture(b["fisheye_cls"], b["fisheye_instance"])).save(
-                stage / f"fisheye_{i}.png"
-            )
-            y = skyline_profile(b["eye_cls"])
-            target = y - detrend(y) + target_profile(y)
-            eye_level_picture(b["eye_cls"], b["eye_instance"], y, target, stage / f"eye_{i}.png",
-                              title=f"viewpoint {i}: SVF {per_view[i]['svf']:.2f}")  # fmt: skip
+        _evaluate_pictures(stage, evaluator, scene, result, target)
         write_json(stage / "metrics.json", metrics)
-        write_json(stage / "manifest.json", manifest("evaluate", config, [loaded.site.source, layout]))
+        write_json(
+            stage / "manifest.json", manifest("evaluate", {"site": config, "evaluator": eval_config}, inputs)
+        )
     return metrics
+
+
+def _evaluate_pictures(
+    stage: Path, evaluator: Any, scene: Any, result: Any, target: tuple[float, ...] | None
+) -> None:
+    """The pictures of ``greenscapes evaluate`` (see :func:`run_evaluate`)."""
+    from PIL import Image
+
+    from greenscapes.report.acoustic_plots import acoustic_slice_picture
+    from greenscapes.report.plots import eye_level_picture, segmentation_picture
+    from greenscapes.report.shade_plots import path_shade_picture
+    from greenscapes.report.shaded_views import shaded_view
+    from greenscapes.sim.raycast import RayGeometry
+    from greenscapes.sim.skyline import detrend, skyline_profile, target_profile, user_target
+    from greenscapes.sim.views import eye_level_rays, fisheye_rays, render_viewpoint
+
+    vp, views = evaluator.static.viewpoints, evaluator.config.views
+    geom = RayGeometry.from_scene(scene, buildings=evaluator.buildings)
+    lib = evaluator.static.library
+    foliage = np.array([lib.species[j].foliage_rgb for j in scene.species], dtype=float).reshape(-1, 3)
+    sun = evaluator.sun.vectors[int(np.argmax(evaluator.sun.elevation_deg))]
+    dirs, valid, _ = fisheye_rays(views.fisheye_px, views.projection)
+    for i, (xy, az) in enumerate(zip(vp.xy_m, vp.azimuth_deg, strict=True)):
+        b = render_viewpoint(geom, xy, vp.eye_height_m, float(az), views.fisheye_px, views.eye_px,
+                             views.projection, views.hfov_deg, distances=True)  # fmt: skip
+        origin = np.array([xy[0], xy[1], vp.eye_height_m])
+        seg = segmentation_picture(b["fisheye_cls"], b["fisheye_instance"])
+        shaded = shaded_view(b, "fisheye", dirs, origin, geom, foliage, sun)
+        shaded[~valid.reshape(seg.shape[:2])] = 255
+        Image.fromarray(np.concatenate([seg, shaded], axis=1)).save(stage / f"fisheye_{i}.png")
+        y = skyline_profile(b["eye_cls"])
+        goal = target_profile(y) if target is None else detrend(user_target(np.asarray(target), y.size))
+        title = f"viewpoint {i}: SVF {result.per_view[i]['svf']:.2f}"
+        eye_level_picture(b["eye_cls"], b["eye_instance"], y, y - detrend(y) + goal, stage / f"eye_{i}.png",
+                          title=title)  # fmt: skip
+        eye = eye_level_rays(views.eye_px[0], views.eye_px[1], views.hfov_deg, float(az))
+        Image.fromarray(shaded_view(b, "eye", eye, origin, geom, foliage, sun)).save(
+            stage / f"eye_{i}_shaded.png"
+        )
+    v = result.values
+    title = f"biomass {v['biomass_kg']:,.0f} kg in {len(scene)} instances"
+    path_shade_picture(result.shade, scene, stage / "path_shade.png", title=title)
+    title = f"excess attenuation at 2 m, energy mean {v['acoustic_db']:.2f} dB"
+    acoustic_slice_picture(result.acoustic, stage / "acoustic.png", title=title)

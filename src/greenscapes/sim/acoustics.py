@@ -298,9 +298,16 @@ class AcousticModel:
         kz = float(np.clip(config.receiver_height_m / grid.voxel_m - 0.5, 0.0, nz - 1))
         self._ear_k, self._ear_t = min(int(kz), max(nz - 2, 0)), kz - min(int(kz), max(nz - 2, 0))
         if config.preconditioner == "amg":
-            self._amg = pyamg.smoothed_aggregation_solver(
-                self.matrix_free, symmetry="symmetric", max_coarse=500
-            )
+            # pyamg starts its spectral-radius estimates from np.random.rand: seed the global state for
+            # the set-up only (and restore it), so that the same site gives the same hierarchy
+            state = np.random.get_state()  # noqa: NPY002
+            np.random.seed(0)  # noqa: NPY002 - the state pyamg draws from
+            try:
+                self._amg = pyamg.smoothed_aggregation_solver(
+                    self.matrix_free, symmetry="symmetric", max_coarse=500
+                )
+            finally:
+                np.random.set_state(state)  # noqa: NPY002
             for level in self._amg.levels[1:]:
                 level.A = level.A.tocsr()  # pyamg's BSR with 1×1 blocks relaxes ~3× slower than CSR
             for level in self._amg.levels[:-1]:

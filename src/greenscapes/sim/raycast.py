@@ -57,7 +57,11 @@ from greenscapes.sim.ray_primitives import (
 
 if TYPE_CHECKING:
     from greenscapes.scene import Scene
+    from greenscapes.site.site import Site
 
+#: Grid cell size over the mean crown diameter: of 1, 1.5 and 2, 1.5 rendered the views of both
+#: benchmark scenes fastest (benchmarks/bench_views.py; 4–7 % faster than 1).
+CELL_PER_CROWN_DIAMETER = 1.5
 #: Cell size of the grid when the scene has no crowns [m].
 DEFAULT_CELL_M = 8.0
 #: Smallest grid cell [m] (bounds the grid size for tiny crowns).
@@ -67,6 +71,27 @@ MAX_CELLS_PER_AXIS = 512
 #: Padding of object bounding boxes when listed in grid cells, and of the grid box [m]; it absorbs
 #: rounding so that a hit point is never outside the cells visited.
 PAD_M = 1e-3
+
+
+#: Buildings for the ray caster: per building its closed (p, 2) rings [m], and the heights [m].
+Buildings = tuple[list[list[np.ndarray]], list[float]]
+
+
+def site_buildings(site: Site) -> Buildings:
+    """The site's ``building`` regions with a positive height, clipped to the site bounds, as rings
+    (exteriors and holes) and heights; it depends on the site only."""
+    box = shapely.box(*site.bounds_m)
+    rings, heights = [], []
+    for region in site.regions_of("building"):
+        clipped = shapely.intersection(region.footprint, box)
+        if region.height_m and region.height_m > 0 and clipped.area > 0:
+            polys = shapely.get_parts(clipped)
+            rings.append(
+                [np.asarray(r.coords)[:, :2] for p in polys if p.geom_type == "Polygon"
+                 for r in (p.exterior, *p.interiors)]
+            )  # fmt: skip
+            heights.append(float(region.height_m))
+    return rings, heights
 
 
 @dataclass(frozen=True)
@@ -85,7 +110,8 @@ class RayGeometry:
     building_height_m, building_bbox_m, building_wall_start
         (q,) roof heights [m], (q, 4) xy bounds xmin, ymin, xmax, ymax [m], (q + 1,) wall offsets.
     grid_origin_m, cell_m, grid_shape
-        Lower-left grid corner (x, y) [m], cell size (≈ the mean crown diameter 2·mean((a + b)/2),
+        Lower-left grid corner (x, y) [m], cell size (:data:`CELL_PER_CROWN_DIAMETER` × the mean crown
+        diameter 2·mean((a + b)/2),
         within [:data:`MIN_CELL_M`, …] and at most :data:`MAX_CELLS_PER_AXIS` cells along an axis)
         and (nx, ny). Cell (ix, iy) has the flat index iy·nx + ix.
     z_top_m
@@ -119,9 +145,12 @@ class RayGeometry:
     cell_items: np.ndarray
 
     @classmethod
-    def from_scene(cls, scene: Scene, cell_m: float | None = None) -> RayGeometry:
-        """Crowns and trunks of the scene's instances; buildings with a positive height from the
-        site's ``building`` regions clipped to the site bounds (``cell_m``: see :meth:`from_arrays`)."""
+    def from_scene(
+        cls, scene: Scene, cell_m: float | None = None, buildings: Buildings | None = None
+    ) -> RayGeometry:
+        """Crowns and trunks of the scene's instances and the site's buildings (``buildings``: the
+        :func:`site_buildings` of the scene's site, computed when not given; ``cell_m``: see
+        :meth:`from_arrays`)."""
         lib = scene.static.library
         z = scene.z
         rho = np.array([s.crown_base_ratio for s in lib.species])[scene.species]
@@ -130,26 +159,9 @@ class RayGeometry:
         h = 0.5 * z[:, 2] * (1.0 - rho)
         centre = np.column_stack([scene.xy_m, z[:, 2] * rho + h])
         axes = np.column_stack([z[:, 0], z[:, 1], h])
-        box = shapely.box(*scene.static.site.bounds_m)
-        rings, heights = [], []
-        for region in scene.static.site.regions_of("building"):
-            clipped = shapely.intersection(region.footprint, box)
-            if region.height_m and region.height_m > 0 and clipped.area > 0:
-                polys = shapely.get_parts(clipped)
-                rings.append(
-                    [r for p in polys if p.geom_type == "Polygon" for r in (p.exterior, *p.interiors)]
-                )
-                heights.append(float(region.height_m))
-        return cls.from_arrays(
-            centre,
-            axes,
-            tau,
-            0.5 * trunk_d * scene.scale[:, 0],
-            z[:, 2] * rho,
-            [[np.asarray(r.coords)[:, :2] for r in rs] for rs in rings],
-            heights,
-            cell_m,
-        )
+        rings, heights = site_buildings(scene.static.site) if buildings is None else buildings
+        return cls.from_arrays(centre, axes, tau, 0.5 * trunk_d * scene.scale[:, 0], z[:, 2] * rho, rings,
+                               heights, cell_m)  # fmt: skip
 
     @classmethod
     def from_arrays(
@@ -196,7 +208,9 @@ class RayGeometry:
         else:
             lo, hi = np.zeros(2), np.ones(2)
         if cell_m is None:
-            cell_m = 2.0 * float(np.mean(axes[:, :2])) if len(axes) else DEFAULT_CELL_M
+            cell_m = (
+                CELL_PER_CROWN_DIAMETER * 2.0 * float(np.mean(axes[:, :2])) if len(axes) else DEFAULT_CELL_M
+            )
         cell = float(cell_m)
         cell = max(cell, MIN_CELL_M, float((hi - lo).max()) / MAX_CELLS_PER_AXIS)
         nx, ny = (int(v) for v in np.maximum(np.ceil((hi - lo) / cell), 1))
@@ -240,18 +254,39 @@ class RayGeometry:
 
 def _csr(bbox: np.ndarray, grid: tuple[np.ndarray, float, int, int]) -> tuple[np.ndarray, np.ndarray]:
     """CSR (offsets, items) of the objects whose (k, 4) bounding boxes overlap each grid cell
-    (rows of NaN: no object)."""
+    (rows of NaN: no object); within a cell the objects are in increasing order."""
     lo, cell, nx, ny = grid
-    cells, items = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
-    for k in np.flatnonzero(~np.isnan(bbox[:, 0])):
-        i0 = np.clip(np.floor((bbox[k, :2] - lo) / cell).astype(np.int64), 0, [nx - 1, ny - 1])
-        i1 = np.clip(np.floor((bbox[k, 2:] - lo) / cell).astype(np.int64), 0, [nx - 1, ny - 1])
-        gx, gy = np.meshgrid(np.arange(i0[0], i1[0] + 1), np.arange(i0[1], i1[1] + 1))
-        cells.append((gy * nx + gx).ravel())
-        items.append(np.full(cells[-1].size, k, dtype=np.int64))
-    c, it = np.concatenate(cells), np.concatenate(items)
-    start = np.concatenate([[0], np.cumsum(np.bincount(c, minlength=nx * ny))]).astype(np.int64)
-    return start, np.ascontiguousarray(it[np.argsort(c, kind="stable")])
+    b = np.ascontiguousarray(bbox, dtype=np.float64).reshape(-1, 4)
+    return _csr_kernel(b, float(lo[0]), float(lo[1]), float(cell), int(nx), int(ny))
+
+
+@njit(cache=True)
+def _csr_kernel(bbox, x0, y0, cell, nx, ny):  # pragma: no cover
+    """:func:`_csr` in two passes: count the objects per cell, then fill the cells in object order."""
+    n = bbox.shape[0]
+    span = np.zeros((n, 4), dtype=np.int64)
+    counts = np.zeros(nx * ny + 1, dtype=np.int64)
+    for k in range(n):
+        if np.isnan(bbox[k, 0]):
+            span[k, 0], span[k, 2] = 0, -1
+            continue
+        span[k, 0] = min(max(int(np.floor((bbox[k, 0] - x0) / cell)), 0), nx - 1)
+        span[k, 1] = min(max(int(np.floor((bbox[k, 1] - y0) / cell)), 0), ny - 1)
+        span[k, 2] = min(max(int(np.floor((bbox[k, 2] - x0) / cell)), 0), nx - 1)
+        span[k, 3] = min(max(int(np.floor((bbox[k, 3] - y0) / cell)), 0), ny - 1)
+        for iy in range(span[k, 1], span[k, 3] + 1):
+            for ix in range(span[k, 0], span[k, 2] + 1):
+                counts[iy * nx + ix + 1] += 1
+    start = np.cumsum(counts)
+    fill = start[:-1].copy()
+    items = np.empty(start[-1], dtype=np.int64)
+    for k in range(n):
+        for iy in range(span[k, 1], span[k, 3] + 1):
+            for ix in range(span[k, 0], span[k, 2] + 1):
+                c = iy * nx + ix
+                items[fill[c]] = k
+                fill[c] += 1
+    return start, items
 
 
 @njit(cache=True, fastmath=False)
@@ -272,7 +307,7 @@ def _cast_kernel(
     gx0, gy0, cell, nx, ny, z_top, cell_top = grid
     start, items = lists
     ray_sector, sector_start, reach_neg_slope, reach_m = reach
-    out_cls, out_inst, out_trans = out
+    out_cls, out_inst, out_trans, out_dist = out
     n, m, q = centre.shape[0], wall_xy.shape[0], b_height.shape[0]
     inv = 1.0 / axes
     # squared bounding-sphere radii, inflated so that the sphere test only rejects certain misses
@@ -382,6 +417,7 @@ def _cast_kernel(
             bc, bi = VEGETATION, ci
         out_cls[r], out_inst[r] = bc, bi
         out_trans[r] = np.nan if first_hit else (prod if bt == np.inf else 0.0)
+        out_dist[r] = min(bt, ct)
 
 
 def _checked(origins_m: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -400,6 +436,7 @@ def cast_rays(
     first_hit: bool = False,
     reach: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     sectors: np.ndarray | None = None,
+    distance_m: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """First hit class (r,) uint8, instance (r,) int32 and transmittance (r,) float32 of r rays
     (origins [m], (r, 3) or one (3,) for all; unit directions), by the grid kernel (see the module
@@ -411,7 +448,8 @@ def cast_rays(
 
     For rays from one origin, ``reach`` (:func:`reach_table` of that origin) and ``sectors``
     (:func:`ray_sectors` of the directions) cut each up-going ray where nothing more can be hit;
-    the result is the same, found sooner.
+    the result is the same, found sooner. ``distance_m``, an (r,) float64 array, receives the
+    distance of each ray's first hit [m] (∞: sky).
     """
     o, d = _checked(origins_m, directions)
     if reach is None:
@@ -420,7 +458,7 @@ def cast_rays(
         if len(o) != 1 or sectors is None or len(sectors) != len(d):
             raise ValueError("a reach table needs one origin and the sector of every ray")
         sectors = np.ascontiguousarray(sectors, dtype=np.int64)
-    return _run(geom, o, d, (sectors, *reach), first_hit)
+    return _run(geom, o, d, (sectors, *reach), first_hit, distance_m)
 
 
 #: Azimuth sectors of the reach table of :func:`reach_table`.
@@ -504,13 +542,23 @@ def ray_sectors(directions: np.ndarray) -> np.ndarray:
 
 
 def _run(
-    geom: RayGeometry, o: np.ndarray, d: np.ndarray, reach: tuple[np.ndarray, ...], first_hit: bool
+    geom: RayGeometry,
+    o: np.ndarray,
+    d: np.ndarray,
+    reach: tuple[np.ndarray, ...],
+    first_hit: bool,
+    distance_m: np.ndarray | None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Allocate the buffers and call the kernel with the geometry's arrays."""
+    if distance_m is None:
+        distance_m = np.empty(len(d))
+    elif distance_m.shape != (len(d),) or distance_m.dtype != np.float64:
+        raise ValueError(f"distance_m must be a float64 array of shape ({len(d)},)")
     out = (
         np.empty(len(d), dtype=np.uint8),
         np.empty(len(d), dtype=np.int32),
         np.empty(len(d), dtype=np.float32),
+        distance_m,
     )
     g = geom
     _cast_kernel(
@@ -526,7 +574,7 @@ def _run(
         first_hit,
         out,
     )
-    return out
+    return out[:3]
 
 
 def cast_rays_reference(

@@ -199,17 +199,34 @@ def _rms(v: np.ndarray) -> float:
     return float(np.sqrt(np.mean(v**2))) if v.size else 0.0
 
 
-def skyline_metrics(eye_cls: np.ndarray) -> dict[str, float]:
+def user_target(heights_px: np.ndarray, width_px: int) -> np.ndarray:
+    """A target profile given as numbers, as a (w,) skyline row profile for :func:`target_fit`.
+
+    ``heights_px`` are skyline heights [px, up positive; any offset] at k ≥ 2 evenly spaced points
+    from the left to the right edge of the view; they are linearly interpolated at the w column
+    centres, x_j = (j + ½)/w·(k − 1), and negated (rows count downward). Offsets and linear trends
+    do not matter: :func:`target_fit` detrends both profiles.
+    """
+    h = np.asarray(heights_px, dtype=np.float64).reshape(-1)
+    if h.size < 2 or not np.all(np.isfinite(h)):
+        raise ValueError("a target profile needs at least two finite numbers")
+    x = (np.arange(width_px) + 0.5) / width_px * (h.size - 1)
+    return -np.interp(x, np.arange(h.size), h)
+
+
+def skyline_metrics(eye_cls: np.ndarray, target_heights_px: np.ndarray | None = None) -> dict[str, float]:
     """{"flatness", "periodicity", "wavelength_px", "fit"} of an eye-level class buffer.
 
     The scores of :func:`flatness`, :func:`periodicity` and :func:`target_fit` of :func:`skyline_profile`,
-    with the module's default constants.
+    with the module's default constants; the fit is to the default sinusoid, or to the profile given
+    as numbers (:func:`user_target`).
     """
     y = skyline_profile(eye_cls)
     score, wavelength_px = periodicity(y)
+    target = None if target_heights_px is None else user_target(target_heights_px, y.size)
     return {
         "flatness": flatness(y),
         "periodicity": score,
         "wavelength_px": wavelength_px,
-        "fit": target_fit(y),
+        "fit": target_fit(y, target),
     }

@@ -1,0 +1,93 @@
+"""Time one full evaluation (views + shade + acoustics + biomass) per scene on one core; prints JSON.
+
+    NUMBA_NUM_THREADS=1 OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python benchmarks/bench_evaluate.py
+
+Scenes: the demo site (Vanha kirkkopuisto) with the agroecological proposal (~300 instances, target
+:data:`TARGETS_S`), and Kaisaniemen puisto (from ../shared/data, or $GREENSCAPES_SHARED_DATA) with its
+proposal for the README's prompt ("picturesque clumps and open lawns"). Both seed 0. The Evaluator is
+built once (its site-only set-up is timed apart), warmed up with one call (numba caches), then
+:meth:`Evaluator.evaluate` is timed ``--repeat`` times; medians of the whole call and of each stage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+from pathlib import Path
+
+from greenscapes.config import SiteConfig
+from greenscapes.evaluate import Evaluator
+from greenscapes.layout.context import build_context
+from greenscapes.layout.procedural import propose
+from greenscapes.layout.repair import RepairField, repair
+from greenscapes.layout.styles import resolve_style
+from greenscapes.layout.viewpoints import choose_viewpoints
+from greenscapes.pipeline import load_site
+from greenscapes.plants.species import load_library
+from greenscapes.scene import Scene, StaticScene, build_scene
+from greenscapes.site.raster import conditioning_image
+
+SHARED = Path(
+    os.environ.get("GREENSCAPES_SHARED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data")
+)
+HELSINKI = SHARED / "osm" / "helsinki_center.osm.pbf"
+#: Targets of the issue for one evaluation [s].
+TARGETS_S = {"vanha_kirkkopuisto": 0.150, "kaisaniemi": 0.600}
+
+
+def _scene(path: Path | None, lot: str | None, prompt: str) -> Scene:
+    loaded = load_site(path, lot, SiteConfig())
+    site, masks = loaded.site, loaded.masks
+    static = StaticScene(site, masks, choose_viewpoints(site, masks), load_library())
+    style = resolve_style(prompt).style
+    truth = propose(build_context(site, masks), conditioning_image(masks), style, 0).truth
+    xy, radius = truth.xy_m(masks.grid), truth.radius_m(masks.grid)
+    fixed = repair(xy, radius, truth.cls, RepairField.from_masks(masks))
+    keep = fixed.kept
+    return build_scene(fixed.xy_m[keep], radius[keep], truth.cls[keep], static, seed=0)
+
+
+def _bench(name: str, scene: Scene, repeat: int) -> dict[str, object]:
+    t0 = time.perf_counter()
+    evaluator = Evaluator(scene.static)
+    setup_s = time.perf_counter() - t0
+    evaluator.evaluate(scene)
+    totals, stages = [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        m = evaluator.evaluate(scene)
+        totals.append(time.perf_counter() - t0)
+        stages.append(m.timings_s)
+    total = statistics.median(totals)
+    return {
+        "site": name,
+        "instances": len(scene),
+        "setup_s": round(setup_s, 3),
+        "evaluate_s": round(total, 4),
+        "stages_s": {k: round(statistics.median(s[k] for s in stages), 4) for k in stages[0]},
+        "target_s": TARGETS_S[name],
+        "within_target": total <= TARGETS_S[name],
+        "metrics": {k: round(v, 4) for k, v in m.values.items()},
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=5)
+    args = parser.parse_args()
+    runs = [
+        _bench("vanha_kirkkopuisto", _scene(None, None, "agroecological"), args.repeat),
+        _bench(
+            "kaisaniemi",
+            _scene(HELSINKI, "relation/6627217", "picturesque clumps and open lawns"),
+            args.repeat,
+        ),
+    ]
+    print(json.dumps(runs, indent=2))
+
+
+if __name__ == "__main__":
+    main()
