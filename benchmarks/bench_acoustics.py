@@ -23,29 +23,15 @@ from pathlib import Path
 import numpy as np
 
 from greenscapes.config import SiteConfig
-from greenscapes.layout.context import build_context
-from greenscapes.layout.procedural import propose
-from greenscapes.layout.styles import load_styles
-from greenscapes.layout.viewpoints import choose_viewpoints
-from greenscapes.pipeline import load_site
-from greenscapes.plants.species import load_library
-from greenscapes.scene import Scene, StaticScene, build_scene
+from greenscapes.pipeline import load_site, style_scene
+from greenscapes.scene import Scene
 from greenscapes.sim.acoustic_grid import AcousticConfig, Crowns, vegetation_fields
 from greenscapes.sim.acoustics import AcousticModel
-from greenscapes.site.raster import conditioning_image
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.paths import HELSINKI
 
 TARGETS_S = {"vanha_kirkkopuisto": 0.060, "kaisaniemi": 0.250}
-
-
-def _scene(path: Path | None, lot: str | None, style: str) -> Scene:
-    loaded = load_site(path, lot, SiteConfig())
-    site, masks = loaded.site, loaded.masks
-    static = StaticScene(site, masks, choose_viewpoints(site, masks), load_library())
-    truth = propose(build_context(site, masks), conditioning_image(masks), load_styles()[style], 0).truth
-    return build_scene(truth.xy_m(masks.grid), truth.radius_m(masks.grid), truth.cls, static, seed=0)
 
 
 def _stages(model: AcousticModel, scene: Scene) -> tuple[dict[str, float], int]:
@@ -102,8 +88,8 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
     scenes = {
-        "vanha_kirkkopuisto": _scene(None, None, "agroecological"),
-        "kaisaniemi": _scene(HELSINKI, "relation/6627217", "picturesque"),
+        "vanha_kirkkopuisto": style_scene(load_site(None, None, SiteConfig()), "agroecological"),
+        "kaisaniemi": style_scene(load_site(HELSINKI, "relation/6627217", SiteConfig()), "picturesque"),
     }
     out = [bench(name, scene, args.repeat) for name, scene in scenes.items()]
     print(json.dumps({"numpy": np.__version__, "results": out}, indent=2))

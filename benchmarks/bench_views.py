@@ -28,30 +28,16 @@ from trimesh.ray.ray_pyembree import RayMeshIntersector
 
 from greenscapes.config import SiteConfig
 from greenscapes.export.gltf import _extrude
-from greenscapes.layout.context import build_context
-from greenscapes.layout.procedural import propose
-from greenscapes.layout.styles import load_styles
-from greenscapes.layout.viewpoints import choose_viewpoints
-from greenscapes.pipeline import load_site
-from greenscapes.plants.species import load_library
-from greenscapes.scene import Scene, StaticScene, build_scene
+from greenscapes.pipeline import load_site, style_scene
+from greenscapes.scene import Scene
 from greenscapes.sim.raycast import RayGeometry
 from greenscapes.sim.views import eye_level_rays, fisheye_rays, render_all
-from greenscapes.site.raster import conditioning_image
 
 TARGET_S = 0.060
 #: Icosphere subdivisions (2: 320 triangles) and cylinder sections of the embree tessellation.
 ICO_SUBDIVISIONS, CYLINDER_SECTIONS = 2, 8
 #: Half side of the ground quad [m].
 GROUND_HALF_M = 1e4
-
-
-def _scene(style: str) -> Scene:
-    loaded = load_site(None, None, SiteConfig())
-    site, masks = loaded.site, loaded.masks
-    static = StaticScene(site, masks, choose_viewpoints(site, masks), load_library())
-    truth = propose(build_context(site, masks), conditioning_image(masks), load_styles()[style], 0).truth
-    return build_scene(truth.xy_m(masks.grid), truth.radius_m(masks.grid), truth.cls, static, seed=0)
 
 
 def _mesh(scene: Scene, geom: RayGeometry) -> trimesh.Trimesh:
@@ -92,7 +78,7 @@ def main() -> None:
     parser.add_argument("--style", default="agroecological")
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
-    scene = _scene(args.style)
+    scene = style_scene(load_site(None, None, SiteConfig()), args.style)
     t0 = time.perf_counter()
     geom = RayGeometry.from_scene(scene)
     geom_s = time.perf_counter() - t0

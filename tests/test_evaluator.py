@@ -7,26 +7,14 @@ import pytest
 
 from greenscapes.config import SiteConfig
 from greenscapes.evaluate import METRIC_KEYS, Evaluator
-from greenscapes.layout.context import build_context
-from greenscapes.layout.procedural import propose
-from greenscapes.layout.styles import load_styles
-from greenscapes.layout.viewpoints import choose_viewpoints
-from greenscapes.pipeline import load_site
-from greenscapes.plants.species import load_library
-from greenscapes.scene import Scene, StaticScene, build_scene
+from greenscapes.pipeline import load_site, style_scene
+from greenscapes.scene import Scene, StaticScene
 from greenscapes.sim.biomass import biomass_kg
-from greenscapes.site.raster import conditioning_image
 
 
 @pytest.fixture(scope="module")
 def scene() -> Scene:
-    loaded = load_site(None, None, SiteConfig())
-    site, masks = loaded.site, loaded.masks
-    static = StaticScene(site, masks, choose_viewpoints(site, masks), load_library())
-    truth = propose(
-        build_context(site, masks), conditioning_image(masks), load_styles()["picturesque"], 0
-    ).truth
-    return build_scene(truth.xy_m(masks.grid), truth.radius_m(masks.grid), truth.cls, static, seed=0)
+    return style_scene(load_site(None, None, SiteConfig()), "picturesque")
 
 
 @pytest.fixture(scope="module")

@@ -6,13 +6,8 @@ import numpy as np
 import pytest
 
 from greenscapes.config import SiteConfig
-from greenscapes.layout.context import build_context
-from greenscapes.layout.procedural import propose
-from greenscapes.layout.styles import load_styles
-from greenscapes.layout.viewpoints import Viewpoints, choose_viewpoints
-from greenscapes.pipeline import load_site
-from greenscapes.plants.species import load_library
-from greenscapes.scene import StaticScene, build_scene
+from greenscapes.layout.viewpoints import Viewpoints
+from greenscapes.pipeline import load_site, style_scene
 from greenscapes.sim.raycast import (
     BUILDING,
     GROUND,
@@ -25,7 +20,6 @@ from greenscapes.sim.raycast import (
     reach_table,
 )
 from greenscapes.sim.views import eye_level_rays, fisheye_rays, fisheye_theta, render_all, render_viewpoint
-from greenscapes.site.raster import conditioning_image
 
 EMPTY: tuple[list[list[np.ndarray]], list[float]] = ([], [])
 
@@ -236,16 +230,10 @@ def test_fisheye_geometry(projection: str) -> None:
 
 
 def test_scene_render_all() -> None:
-    loaded = load_site(None, None, SiteConfig())
-    site, masks = loaded.site, loaded.masks
-    static = StaticScene(site, masks, choose_viewpoints(site, masks), load_library())
-    truth = propose(
-        build_context(site, masks), conditioning_image(masks), load_styles()["semi_random"], 0
-    ).truth
-    scene = build_scene(truth.xy_m(masks.grid), truth.radius_m(masks.grid), truth.cls, static, seed=0)
+    scene = style_scene(load_site(None, None, SiteConfig()), "semi_random")
     geom = RayGeometry.from_scene(scene)
     assert len(geom.crown_tau) == len(scene) and len(geom.building_height_m) > 0
-    vp = Viewpoints(static.viewpoints.xy_m[:2], static.viewpoints.azimuth_deg[:2])
+    vp = Viewpoints(scene.static.viewpoints.xy_m[:2], scene.static.viewpoints.azimuth_deg[:2])
     outs = render_all(geom, vp, fisheye_px=48, eye_px=(96, 24))
     assert (
         len(outs) == 2 and outs[0]["eye_cls"].shape == (24, 96) and outs[0]["fisheye_cls"].shape == (48, 48)
