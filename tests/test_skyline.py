@@ -158,3 +158,18 @@ def test_a_target_given_as_numbers_is_resampled_across_the_view() -> None:
     for bad in ([1.0], [0.0, np.nan]):
         with pytest.raises(ValueError, match="two finite"):
             user_target(np.array(bad), W)
+
+
+def test_overlap_autocorrelation_equals_the_plain_loop() -> None:
+    from greenscapes.sim.skyline import _overlap_autocorr
+
+    rng = np.random.default_rng(3)
+    for n in (7, 64, 333):
+        d = rng.normal(size=n)
+        d[: n // 3] = 0.0  # zero overlaps at some lags
+        ref = []
+        for tau in range(n // 2 + 1):
+            a, b = d[: n - tau], d[tau:]
+            den = np.sqrt(np.dot(a, a) * np.dot(b, b))
+            ref.append(np.dot(a, b) / den if den > 0.0 else 0.0)
+        np.testing.assert_allclose(_overlap_autocorr(d, n // 2), ref, atol=1e-12)

@@ -128,13 +128,17 @@ def periodicity(y: np.ndarray) -> tuple[float, float]:
 
 
 def _overlap_autocorr(d: np.ndarray, max_lag: int) -> np.ndarray:
-    """r(τ), τ = 0 … max_lag, normalised over the overlapping parts (see :func:`periodicity`)."""
-    r = np.zeros(max_lag + 1)
-    for tau in range(max_lag + 1):
-        a, b = d[: d.size - tau], d[tau:]
-        den = np.sqrt(np.dot(a, a) * np.dot(b, b))
-        r[tau] = np.dot(a, b) / den if den > 0.0 else 0.0
-    return r
+    """r(τ), τ = 0 … max_lag, normalised over the overlapping parts (see :func:`periodicity`).
+
+    Numerators from one full correlation, denominators from cumulative sums of d²:
+    Σ_{i<n−τ} d_i² = S_{n−τ}, Σ_{i≥τ} d_i² = S_n − S_τ with S_k = Σ_{i<k} d_i².
+    """
+    n = d.size
+    lags = np.arange(max_lag + 1)
+    num = np.correlate(d, d, mode="full")[n - 1 : n + max_lag]
+    cs = np.concatenate([[0.0], np.cumsum(d * d)])
+    den = np.sqrt(cs[n - lags] * (cs[n] - cs[lags]))
+    return np.divide(num, den, out=np.zeros(max_lag + 1), where=den > 0.0)
 
 
 def _parabolic_peak(r: np.ndarray, tau: int) -> float:
