@@ -15,16 +15,8 @@ from greenscapes.errors import ConfigError
 from greenscapes.geo import Grid, LocalFrame
 from greenscapes.plants.species import load_library
 from greenscapes.scene import Scene, StaticScene
-from greenscapes.sim.shade import (
-    ShadeConfig,
-    ShadeModel,
-    building_shadow_raster,
-    layer_kernels,
-    propagate,
-    propagate_reference,
-    shade_under_crown,
-    voxelize_crowns,
-)
+from greenscapes.sim.shade import ShadeConfig, ShadeModel, building_shadow_raster, shade_under_crown
+from greenscapes.sim.shadow_propagation import layer_kernels, propagate, propagate_reference, voxelize_crowns
 from greenscapes.sim.sun import SunPath, sun_vectors
 from greenscapes.site.raster import rasterize_site
 from greenscapes.site.site import Region, Site
