@@ -30,6 +30,7 @@ from greenscapes.site.site import Site, build_site
 from greenscapes.site.summary import site_summary
 
 if TYPE_CHECKING:
+    from greenscapes.evaluate import Evaluator, Metrics
     from greenscapes.layout.viewpoints import Viewpoints
     from greenscapes.layout.vlm_config import Backend
     from greenscapes.scene import Scene
@@ -501,9 +502,10 @@ def run_evaluate(
 
 
 def _evaluate_pictures(
-    stage: Path, evaluator: Any, scene: Any, result: Any, target: tuple[float, ...] | None
+    stage: Path, evaluator: Evaluator, scene: Scene, result: Metrics, target: tuple[float, ...] | None
 ) -> None:
-    """The pictures of ``greenscapes evaluate`` (see :func:`run_evaluate`)."""
+    """The pictures of ``greenscapes evaluate`` (see :func:`run_evaluate`), from the evaluation's
+    own view buffers."""
     from PIL import Image
 
     from greenscapes.report.acoustic_plots import acoustic_slice_picture
@@ -512,7 +514,7 @@ def _evaluate_pictures(
     from greenscapes.report.shaded_views import shaded_view
     from greenscapes.sim.raycast import RayGeometry
     from greenscapes.sim.skyline import detrend, skyline_profile, target_profile, user_target
-    from greenscapes.sim.views import eye_level_rays, fisheye_rays, render_viewpoint
+    from greenscapes.sim.views import eye_level_rays, fisheye_rays
 
     vp, views = evaluator.static.viewpoints, evaluator.config.views
     geom = RayGeometry.from_scene(scene, buildings=evaluator.buildings)
@@ -520,9 +522,7 @@ def _evaluate_pictures(
     foliage = np.array([lib.species[j].foliage_rgb for j in scene.species], dtype=float).reshape(-1, 3)
     sun = evaluator.sun.vectors[int(np.argmax(evaluator.sun.elevation_deg))]
     dirs, valid, _ = fisheye_rays(views.fisheye_px, views.projection)
-    for i, (xy, az) in enumerate(zip(vp.xy_m, vp.azimuth_deg, strict=True)):
-        b = render_viewpoint(geom, xy, vp.eye_height_m, float(az), views.fisheye_px, views.eye_px,
-                             views.projection, views.hfov_deg, distances=True)  # fmt: skip
+    for i, (xy, az, b) in enumerate(zip(vp.xy_m, vp.azimuth_deg, result.buffers, strict=True)):
         origin = np.array([xy[0], xy[1], vp.eye_height_m])
         seg = segmentation_picture(b["fisheye_cls"], b["fisheye_instance"])
         shaded = shaded_view(b, "fisheye", dirs, origin, geom, foliage, sun)

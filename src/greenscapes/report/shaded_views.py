@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from greenscapes.sim.raycast import BUILDING, GROUND, SKY, VEGETATION, RayGeometry
+from greenscapes.sim.raycast import BUILDING, SKY, VEGETATION, RayGeometry
 
 #: Ambient share of the lighting [-].
 AMBIENT = 0.35
@@ -46,7 +46,7 @@ def shaded_view(
     sun_vector: np.ndarray,
 ) -> np.ndarray:
     """(h, w, 3) uint8 shaded picture of the ``prefix`` view (``"fisheye"`` or ``"eye"``) of a
-    :func:`~greenscapes.sim.views.render_viewpoint` result made with ``distances=True``.
+    :func:`~greenscapes.sim.views.render_viewpoint` result.
 
     ``directions`` are the view's (h·w, 3) ray directions (invalid fisheye pixels may hold anything),
     ``foliage_rgb`` (n, 3) the crown colours per instance and ``sun_vector`` the unit vector toward
@@ -88,5 +88,4 @@ def shaded_view(
         trans = np.nan_to_num(buffers[f"{prefix}_transmittance"].ravel(), nan=1.0)
         through = (cls == VEGETATION) & (trans > 0.0)
         colour[through] = trans[through, None] * sky[through] + (1.0 - trans[through, None]) * colour[through]
-    colour[~hit & (cls == GROUND)] = GROUND_RGB
     return np.clip(colour, 0, 255).astype(np.uint8).reshape(*shape, 3)

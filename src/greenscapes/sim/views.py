@@ -103,11 +103,10 @@ def render_viewpoint(
     eye_px: tuple[int, int] = (512, 128),
     projection: str = "orthographic",
     hfov_deg: float = 90.0,
-    distances: bool = False,
 ) -> dict[str, np.ndarray]:
     """Buffers ``fisheye_cls``, ``fisheye_instance``, ``fisheye_transmittance`` (N × N) and
-    ``eye_cls``, ``eye_instance`` (h × w) seen from (x, y, eye height) [m]; with ``distances`` also
-    ``fisheye_distance_m`` and ``eye_distance_m``, the first-hit distances (∞: sky or invalid).
+    ``eye_cls``, ``eye_instance`` (h × w) seen from (x, y, eye height) [m], and
+    ``fisheye_distance_m``, ``eye_distance_m``, the first-hit distances [m] (∞: sky or invalid).
 
     ``eye_px`` is (width, height); see :func:`~greenscapes.sim.raycast.cast_rays` for the buffers.
     The eye-level view is a segmentation (the skyline needs no transmittance), cast first-hit only.
@@ -126,18 +125,16 @@ def render_viewpoint(
     shape = (fisheye_px, fisheye_px)
     out["fisheye_cls"], out["fisheye_instance"] = full_cls.reshape(shape), full_inst.reshape(shape)
     out["fisheye_transmittance"] = full_trans.reshape(shape)
-    if distances:
-        full_dist = np.full(len(dirs), np.inf)
-        full_dist[valid] = dist
-        out["fisheye_distance_m"] = full_dist.reshape(shape)
+    full_dist = np.full(len(dirs), np.inf)
+    full_dist[valid] = dist
+    out["fisheye_distance_m"] = full_dist.reshape(shape)
     w, h = eye_px
     eye = eye_level_rays(w, h, float(hfov_deg), float(azimuth_deg))
     sectors = _eye_sectors(w, h, float(hfov_deg), float(azimuth_deg))
     dist = np.empty(len(eye))
     cls, inst, _ = cast_rays(geom, origin, eye, first_hit=True, reach=reach, sectors=sectors, distance_m=dist)
     out["eye_cls"], out["eye_instance"] = cls.reshape(h, w), inst.reshape(h, w)
-    if distances:
-        out["eye_distance_m"] = dist.reshape(h, w)
+    out["eye_distance_m"] = dist.reshape(h, w)
     return out
 
 
