@@ -15,8 +15,8 @@ from greenscapes.plants.species import PLANT_CLASSES, Species, SpeciesLibrary
 
 
 def _sp(name: str, cls: str, mu: list[float], sd: list[float], w: float) -> Species:
-    return Species(name, name, cls, "ellipsoid", tuple(mu), tuple(sd), 0.2, 0.3, 1.0, 0.1,
-                   "mixed hardwood", False, (0, 100, 0), w, 10, "test")  # fmt: skip
+    return Species(name, name, cls, "ellipsoid", tuple(mu), tuple(sd), 0.2, 0.3, 1.0, 0.1, "mixed hardwood",
+                   False, (0, 100, 0), w, 10, "test", 0.997, 0.8, (0.0, 0.0, 1.0))  # fmt: skip
 
 
 @pytest.fixture(scope="module")

@@ -307,7 +307,7 @@ def extract_instances(
     return Instances(arr[:, 0].astype(np.int64), arr[:, 1:3].copy(), arr[:, 3].copy())
 
 
-def _box_label(label: object) -> int | None:
+def box_label(label: object) -> int | None:
     """Class index of a VLM label: a class name in any case, with spaces or hyphens for '_',
     or an alias ('tree' → large_tree, 'bush' / 'hedge' → shrub); None if unknown."""
     key = re.sub(r"[\s\-]+", "_", label.strip().lower()) if isinstance(label, str) else ""
@@ -329,7 +329,7 @@ def _box_problem(item: object) -> str | None:
         return f"box_2d needs ymin ≤ ymax and xmin ≤ xmax, got {box!r}"
     if box[0] == box[2] and box[1] == box[3]:
         return f"box_2d is empty, got {box!r}"
-    if _box_label(item["label"]) is None:
+    if box_label(item["label"]) is None:
         return f"unknown label {item['label']!r}; use one of {', '.join(sorted(_LABELS))}"
     return None
 
@@ -343,7 +343,7 @@ def instances_from_boxes(boxes: object, image_shape: tuple[int, int], source: st
 
     Box values are 0–1000 relative to the image (origin top-left): pixel = value·size/1000, with
     size = rows for y and cols for x. Centre (u, v) = the box centre; radius = ¼(width + height).
-    Labels: see :func:`_box_label`.
+    Labels: see :func:`box_label`.
 
     Parameters
     ----------
@@ -373,5 +373,5 @@ def instances_from_boxes(boxes: object, image_shape: tuple[int, int], source: st
         y0, x0, y1, x1 = (
             float(x) * n / 1000 for x, n in zip(item["box_2d"], (rows, cols, rows, cols), strict=True)
         )
-        out[i] = (_box_label(item["label"]), (x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0 + y1 - y0) / 4)
+        out[i] = (box_label(item["label"]), (x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0 + y1 - y0) / 4)
     return Instances(out[:, 0].astype(np.int64), out[:, 1:3].copy(), out[:, 3].copy())

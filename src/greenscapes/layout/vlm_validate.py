@@ -41,7 +41,7 @@ from scipy.ndimage import distance_transform_edt
 from skimage.color import rgb2lab
 
 from greenscapes.errors import InputError
-from greenscapes.layout.extract import _box_label, instances_from_boxes
+from greenscapes.layout.extract import box_label, instances_from_boxes
 from greenscapes.layout.instances import Instances
 from greenscapes.layout.viewpoints import Viewpoints
 from greenscapes.layout.vlm_retry import ReplyError
@@ -249,7 +249,7 @@ def dots_from_reply(value: Any, shape: tuple[int, int]) -> tuple[Instances, dict
     for item in items:
         point = _point(item)
         size = _number(item.get("size")) if isinstance(item, dict) else None
-        cls = _box_label(item.get("label")) if isinstance(item, dict) else None
+        cls = box_label(item.get("label")) if isinstance(item, dict) else None
         if point is None or cls is None or size is None or not 0 < size <= 1000:
             continue
         y, x = point

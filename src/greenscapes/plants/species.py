@@ -42,11 +42,7 @@ DEFAULT_TABLE = Path(str(files("greenscapes") / "plants" / "data" / "species.csv
 
 @dataclass(frozen=True, slots=True)
 class Species:
-    """One species of the library (units in the field names; see the module docstring).
-
-    The scattering descriptors ``s_rand``, ``d_n``, ``mu`` default to "no descriptors" (0, 0 and the
-    zero vector) for species built by hand; the packaged table always has them.
-    """
+    """One species of the library (units in the field names; see the module docstring)."""
 
     name: str
     common_name: str
@@ -64,9 +60,9 @@ class Species:
     prior_weight: float
     n_trees: int
     source: str
-    s_rand: float = 0.0
-    d_n: float = 0.0
-    mu: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    s_rand: float
+    d_n: float
+    mu: tuple[float, float, float]
 
     def form(
         self, a_m: float | None = None, b_m: float | None = None, height_m: float | None = None
