@@ -20,15 +20,9 @@ from pathlib import Path
 
 from greenscapes.config import SiteConfig
 from greenscapes.evaluate import Evaluator
-from greenscapes.layout.context import build_context
-from greenscapes.layout.procedural import propose
-from greenscapes.layout.repair import RepairField, repair
 from greenscapes.layout.styles import resolve_style
-from greenscapes.layout.viewpoints import choose_viewpoints
-from greenscapes.pipeline import load_site
-from greenscapes.plants.species import load_library
-from greenscapes.scene import Scene, StaticScene, build_scene
-from greenscapes.site.raster import conditioning_image
+from greenscapes.pipeline import load_site, style_scene
+from greenscapes.scene import Scene
 
 SHARED = Path(
     os.environ.get("GREENSCAPES_SHARED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data")
@@ -39,15 +33,7 @@ TARGETS_S = {"vanha_kirkkopuisto": 0.150, "kaisaniemi": 0.600}
 
 
 def _scene(path: Path | None, lot: str | None, prompt: str) -> Scene:
-    loaded = load_site(path, lot, SiteConfig())
-    site, masks = loaded.site, loaded.masks
-    static = StaticScene(site, masks, choose_viewpoints(site, masks), load_library())
-    style = resolve_style(prompt).style
-    truth = propose(build_context(site, masks), conditioning_image(masks), style, 0).truth
-    xy, radius = truth.xy_m(masks.grid), truth.radius_m(masks.grid)
-    fixed = repair(xy, radius, truth.cls, RepairField.from_masks(masks))
-    keep = fixed.kept
-    return build_scene(fixed.xy_m[keep], radius[keep], truth.cls[keep], static, seed=0)
+    return style_scene(load_site(path, lot, SiteConfig()), resolve_style(prompt).style.name, repaired=True)
 
 
 def _bench(name: str, scene: Scene, repeat: int) -> dict[str, object]:

@@ -73,12 +73,14 @@ def load_site(path: Path | None, lot: str | None, config: SiteConfig) -> LoadedS
     return LoadedSite(site=site, masks=masks, lot_spec=spec)
 
 
-def style_scene(loaded: LoadedSite, style: str, seed: int = 0) -> Scene:
+def style_scene(loaded: LoadedSite, style: str, seed: int = 0, repaired: bool = False) -> Scene:
     """The offline engine's proposal of a named style on a loaded site as a scene, from the painted
-    truth (exact centres and radii, before extraction and repair), with the path-network viewpoints;
-    species drawn with the same seed. For benchmarks and tests."""
+    truth (exact centres and radii, before extraction), made feasible by :func:`repair` when
+    ``repaired``, with the path-network viewpoints; species drawn with the same seed. For benchmarks
+    and tests."""
     from greenscapes.layout.context import build_context
     from greenscapes.layout.procedural import propose
+    from greenscapes.layout.repair import RepairField, repair
     from greenscapes.layout.styles import load_styles
     from greenscapes.layout.viewpoints import choose_viewpoints
     from greenscapes.plants.species import load_library
@@ -87,7 +89,11 @@ def style_scene(loaded: LoadedSite, style: str, seed: int = 0) -> Scene:
     site, masks = loaded.site, loaded.masks
     static = StaticScene(site, masks, choose_viewpoints(site, masks), load_library())
     truth = propose(build_context(site, masks), conditioning_image(masks), load_styles()[style], seed).truth
-    return build_scene(truth.xy_m(masks.grid), truth.radius_m(masks.grid), truth.cls, static, seed=seed)
+    xy, radius, cls = truth.xy_m(masks.grid), truth.radius_m(masks.grid), truth.cls
+    if repaired:
+        fixed = repair(xy, radius, cls, RepairField.from_masks(masks))
+        xy, radius, cls = fixed.xy_m[fixed.kept], radius[fixed.kept], cls[fixed.kept]
+    return build_scene(xy, radius, cls, static, seed=seed)
 
 
 def write_site(stage: Path, loaded: LoadedSite) -> dict[str, Any]:
