@@ -17,9 +17,20 @@ def layout(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out / "layout.geojson"
 
 
-def test_metrics_and_pictures(layout: Path, tmp_path: Path) -> None:
-    out = tmp_path / "ev"
+@pytest.fixture(scope="module")
+def evaluated(layout: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The output folder of one default evaluation of the layout, shared by the tests."""
+    out = tmp_path_factory.mktemp("ev") / "default"
     assert main(["evaluate", str(layout), "--out", str(out), "-q"]) == 0
+    return out
+
+
+def _metrics(out: Path) -> dict:
+    return json.loads((out / "metrics.json").read_text())
+
+
+def test_metrics_and_pictures(evaluated: Path) -> None:
+    out = evaluated
     metrics = json.loads((out / "metrics.json").read_text())
     for key in ("svf", "skyline_flatness", "skyline_periodicity", "skyline_fit"):
         assert 0.0 <= metrics[key] <= 1.0
@@ -40,29 +51,32 @@ def test_metrics_and_pictures(layout: Path, tmp_path: Path) -> None:
     assert {"path_shade.png", "acoustic.png", "manifest.json"} <= names
 
 
-def test_fewer_trees_more_sky_less_shade_and_biomass(layout: Path, tmp_path: Path) -> None:
+def test_fewer_trees_more_sky_less_shade_and_biomass(layout: Path, evaluated: Path, tmp_path: Path) -> None:
     """Dropping every other plant of the layout cannot lower the mean sky view factor, nor raise the
     path shade, and it lowers the biomass."""
     doc = json.loads(layout.read_text())
     sparse = tmp_path / "sparse.geojson"
     sparse.write_text(json.dumps({**doc, "features": doc["features"][::2]}))
-    runs = {}
-    for name, path in (("full", layout), ("sparse", sparse)):
-        assert main(["evaluate", str(path), "--out", str(tmp_path / name), "-q"]) == 0
-        runs[name] = json.loads((tmp_path / name / "metrics.json").read_text())
+    assert main(["evaluate", str(sparse), "--out", str(tmp_path / "sparse"), "-q"]) == 0
+    runs = {"full": _metrics(evaluated), "sparse": _metrics(tmp_path / "sparse")}
     assert runs["sparse"]["svf"] >= runs["full"]["svf"]
     assert runs["sparse"]["path_shade"] <= runs["full"]["path_shade"]
     assert runs["sparse"]["biomass_kg"] < runs["full"]["biomass_kg"]
 
 
-def test_a_skyline_target_given_as_numbers(layout: Path, tmp_path: Path) -> None:
-    """A flat target profile scores the same as a flat skyline would: 0 for any non-flat skyline."""
+def test_a_skyline_target_given_as_numbers(layout: Path, evaluated: Path, tmp_path: Path) -> None:
+    """A given profile replaces the default sinusoid in the fit (the other terms stay), and a flat
+    profile scores 0 against every skyline that is not flat itself."""
     target = tmp_path / "target.txt"
     target.write_text("0, 10, 0, 10, 0, 10, 0, 10, 0\n")
     assert main(["evaluate", str(layout), "--out", str(tmp_path / "t"), "--skyline-target", str(target),
                  "-q"]) == 0  # fmt: skip
-    fit = json.loads((tmp_path / "t" / "metrics.json").read_text())["skyline_fit"]
-    assert 0.0 <= fit <= 1.0
+    given, default = _metrics(tmp_path / "t"), _metrics(evaluated)
+    assert 0.0 <= given["skyline_fit"] <= 1.0
+    assert [v["skyline_fit"] for v in given["viewpoints"]] != [
+        v["skyline_fit"] for v in default["viewpoints"]
+    ]
+    assert given["svf"] == default["svf"] and given["skyline_flatness"] == default["skyline_flatness"]
     flat = tmp_path / "flat.json"
     flat.write_text("[5, 5, 5]")
     assert (
@@ -100,8 +114,7 @@ def test_bad_layout(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert "no such file" in capsys.readouterr().err
 
 
-def test_same_layout_same_metrics(layout: Path, tmp_path: Path) -> None:
-    for name in ("a", "b"):
-        assert main(["evaluate", str(layout), "--out", str(tmp_path / name), "-q"]) == 0
-    assert (tmp_path / "a" / "metrics.json").read_bytes() == (tmp_path / "b" / "metrics.json").read_bytes()
-    assert (tmp_path / "a" / "fisheye_0.png").read_bytes() == (tmp_path / "b" / "fisheye_0.png").read_bytes()
+def test_same_layout_same_metrics(layout: Path, evaluated: Path, tmp_path: Path) -> None:
+    assert main(["evaluate", str(layout), "--out", str(tmp_path / "b"), "-q"]) == 0
+    assert (evaluated / "metrics.json").read_bytes() == (tmp_path / "b" / "metrics.json").read_bytes()
+    assert (evaluated / "fisheye_0.png").read_bytes() == (tmp_path / "b" / "fisheye_0.png").read_bytes()
