@@ -24,9 +24,11 @@ The fast kernel (:func:`cast_rays`, numba, one core) clips the ray to the box of
 (xy bounds × [0, z_top]) and traverses a uniform 2-D grid over it with a DDA (Amanatides–Woo; a
 vertical ray stays in one cell). In each visited cell it tests the objects listed there once per ray
 (mailboxes), skips the cell when the ray passes above its highest object, and rejects crowns by
-their bounding sphere before the exact test; it stops as soon as the best opaque hit lies within the
-cells visited (T = 0 is then final). :func:`cast_rays_reference` tests every object for every ray
-with the same primitive tests and must agree exactly.
+their bounding sphere before the exact test; it stops as soon as the best opaque hit (in first-hit
+mode, the best hit of any kind) lies within the cells visited (T = 0 is then final). For rays from
+one origin a per-viewpoint reach table (:func:`reach_table`) ends each up-going ray at the farthest
+cell it could still hit. :func:`cast_rays_reference` tests every object for every ray with the same
+primitive tests and must agree exactly.
 """
 
 from __future__ import annotations
@@ -333,8 +335,8 @@ def _cast_kernel(
             else:
                 ta, tb = (lo - ok) / dk, (hi - ok) / dk
                 t_in, t_out = max(t_in, min(ta, tb)), min(t_out, max(ta, tb))
-        h = np.sqrt(dx * dx + dy * dy)
-        if ray_sector.shape[0] > 0 and dz > 0.0 and h > 0.0:
+        h = np.sqrt(dx * dx + dy * dy) if ray_sector.shape[0] > 0 and dz > 0.0 else 0.0
+        if h > 0.0:
             # the cells an up-going ray of slope dz/h can still hit lie within reach_m[k − 1]
             # k = first index in the sector with −need > −slope (binary search)
             a, k = sector_start[ray_sector[r]], sector_start[ray_sector[r] + 1]
