@@ -14,8 +14,8 @@ import numpy as np
 #: Class code of sky pixels in a segmentation buffer.
 SKY = 0
 #: Pixel scale of :func:`flatness`: a detrended skyline whose roughness sum (std + mean |Δy| + RMS Δ²y)
-#: is 8 px scores e⁻¹ ≈ 0.37. 8 px ≈ 3 % of a 256-px-high view: rooftop noise of a pixel or two stays
-#: "flat" (≥ 0.8), a row of crowns a few tens of pixels tall is clearly not.
+#: is 8 px scores e⁻¹ ≈ 0.37. 8 px is 6 % of the 128-px-high default eye view: rooftop noise of a pixel
+#: or two stays "flat" (≥ 0.8), a row of crowns a few tens of pixels tall is clearly not.
 FLATNESS_SCALE_PX = 8.0
 #: Half-width of the autocorrelation search window of :func:`periodicity`, relative to the
 #: FFT-implied wavelength λ_F (one FFT bin at k ≈ n/λ_F spans λ_F·(1 ± 1/k), ≤ ±25 % from k = 4 on).
@@ -24,8 +24,8 @@ AUTOCORR_WINDOW = 0.25
 #: k ≥ 3 (wavelengths ≤ n/3). One or two big bumps (a single crown, a red-noise skyline) are not "periodic".
 MIN_PERIODS = 3
 #: Default target of :func:`target_fit`: a sinusoid of 8 px amplitude (the flatness scale, so the target
-#: is visibly "not flat") and 64 px wavelength (four crowns across a 256-px-wide view). Placeholders of a
-#: style preset until the eye-level camera resolution is fixed.
+#: is visibly "not flat") and 64 px wavelength (eight crowns across the 512-px-wide default eye view).
+#: A profile given as numbers (:func:`user_target`, ``--skyline-target``) replaces it.
 TARGET_AMPLITUDE_PX = 8.0
 TARGET_WAVELENGTH_PX = 64.0
 
