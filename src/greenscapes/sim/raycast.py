@@ -463,7 +463,8 @@ def cast_rays(
     return _run(geom, o, d, (sectors, *reach), first_hit, distance_m)
 
 
-#: Azimuth sectors of the reach table of :func:`reach_table`.
+#: Azimuth sectors of the reach table of :func:`reach_table`: 64 and 256 cut the rays alike on the
+#: benchmark scene (fisheyes 25.8 vs 25.6 ms); 64 builds the table faster (about 3 vs 5 ms for 8 views).
 REACH_SECTORS = 64
 
 
