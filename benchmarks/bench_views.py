@@ -9,9 +9,9 @@ that loads the numba cache (target ≤ :data:`TARGET_S`); the median over ``--re
 
 Embree: the same scene tessellated (crowns as icospheres scaled to the ellipsoids, trunks as
 cylinders, buildings extruded, a ground quad) and the same rays cast with trimesh's
-``RayMeshIntersector.intersects_first`` (first hit only: embree treats crowns as opaque; the kernel
-also casts the eye-level views first-hit only, but accumulates the transmittance through every crown
-for the fisheyes, which the sky view factor needs).
+``RayMeshIntersector.intersects_first`` (first hit only: embree treats crowns as opaque; the eye-level
+views are also first-hit, cast one image column at a time by :mod:`greenscapes.sim.column_cast`, while
+the fisheyes accumulate the transmittance through every crown, which the sky view factor needs).
 """
 
 from __future__ import annotations

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from greenscapes.layout.viewpoints import Viewpoints
+from greenscapes.sim.column_cast import cast_columns, column_slopes
 from greenscapes.sim.raycast import SKY, RayGeometry, cast_rays, ray_sectors, reach_table
 
 PROJECTIONS = ("orthographic", "equisolid")
@@ -68,11 +69,14 @@ def _valid_rays(size_px: int, projection: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 @lru_cache(maxsize=64)
-def _eye_sectors(width_px: int, height_px: int, hfov_deg: float, azimuth_deg: float) -> np.ndarray:
-    """Azimuth sectors of :func:`eye_level_rays`, cached."""
-    sectors = ray_sectors(eye_level_rays(width_px, height_px, hfov_deg, azimuth_deg))
-    sectors.flags.writeable = False
-    return sectors
+def _eye_columns(
+    width_px: int, height_px: int, hfov_deg: float, azimuth_deg: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`eye_level_rays` as an (h, w, 3) image and its :func:`column_slopes`, cached."""
+    dirs = eye_level_rays(width_px, height_px, hfov_deg, azimuth_deg).reshape(height_px, width_px, 3)
+    slopes = column_slopes(dirs)
+    slopes.flags.writeable = False
+    return dirs, slopes
 
 
 @lru_cache(maxsize=64)
@@ -109,7 +113,8 @@ def render_viewpoint(
     ``fisheye_distance_m``, ``eye_distance_m``, the first-hit distances [m] (∞: sky or invalid).
 
     ``eye_px`` is (width, height); see :func:`~greenscapes.sim.raycast.cast_rays` for the buffers.
-    The eye-level view is a segmentation (the skyline needs no transmittance), cast first-hit only.
+    The eye-level view is a segmentation (the skyline needs no transmittance), cast first-hit only,
+    one traversal per image column (:func:`~greenscapes.sim.column_cast.cast_columns`).
     """
     origin = np.array([float(xy_m[0]), float(xy_m[1]), float(eye_height_m)])
     dirs, valid, _ = fisheye_rays(fisheye_px, projection)
@@ -129,12 +134,8 @@ def render_viewpoint(
     full_dist[valid] = dist
     out["fisheye_distance_m"] = full_dist.reshape(shape)
     w, h = eye_px
-    eye = eye_level_rays(w, h, float(hfov_deg), float(azimuth_deg))
-    sectors = _eye_sectors(w, h, float(hfov_deg), float(azimuth_deg))
-    dist = np.empty(len(eye))
-    cls, inst, _ = cast_rays(geom, origin, eye, first_hit=True, reach=reach, sectors=sectors, distance_m=dist)
-    out["eye_cls"], out["eye_instance"] = cls.reshape(h, w), inst.reshape(h, w)
-    out["eye_distance_m"] = dist.reshape(h, w)
+    eye, slopes = _eye_columns(w, h, float(hfov_deg), float(azimuth_deg))
+    out["eye_cls"], out["eye_instance"], out["eye_distance_m"] = cast_columns(geom, origin, eye, slopes)
     return out
 
 
