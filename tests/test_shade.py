@@ -1,5 +1,5 @@
 """Path shade: shadow geometry of one crown, monotonicity, the fast propagation against the per-voxel
-reference, building shadow lengths, the b calibration, empty scenes and determinism."""
+reference, building shadow lengths, the gain calibration, empty scenes and determinism."""
 
 from __future__ import annotations
 
@@ -75,8 +75,8 @@ def _scene(site: Site, xy: list[tuple[float, float]], z: list[tuple[float, ...]]
         species=np.full(n, SPECIES, dtype=np.int64),
         z0=np.array(z, dtype=float).reshape(-1, 6),
         scale=np.ones((n, 2)),
-        static=StaticScene(site, masks, None, LIB),
-    )  # type: ignore[arg-type]
+        static=StaticScene(site, masks, None, LIB),  # type: ignore[arg-type]  # viewpoints unused
+    )
 
 
 def _ground_shadow(
@@ -85,49 +85,61 @@ def _ground_shadow(
     k: float,
     sun: np.ndarray,
     grid: Grid,
-) -> np.ndarray:
+) -> tuple[np.ndarray, float]:
+    """(ny, nx) ground shadow s of one crown and the total κ·Σ a_v·b^(−q·v/s_z) it must hold."""
     n_layers = math.ceil(centre[2] + axes[2])
     a, bbox = voxelize_crowns(
         np.array([centre]), np.array([axes]), np.array([-math.log1p(-k)]), grid, n_layers, 2
     )
-    weights, offsets = layer_kernels(sun, n_layers, grid.resolution_m, ShadeConfig().attenuation_b)
-    return propagate(a, weights, offsets, bbox=bbox)[0]
+    config = ShadeConfig()
+    weights, offsets = layer_kernels(sun, n_layers, grid.resolution_m, config.attenuation_b, config.gain)
+    q = np.arange(n_layers)
+    total = float(np.sum(a.sum(axis=(1, 2), dtype=np.float64) * (2 * q + 1) ** 2 * weights[0]))
+    return propagate(a, weights, offsets, bbox=bbox)[0], total
 
 
-@pytest.mark.parametrize(("elevation_deg", "azimuth_deg"), [(60.0, 180.0), (45.0, 135.0), (50.0, 250.0)])
+@pytest.mark.parametrize("elevation_deg", [30.0, 45.0, 60.0, 70.0])
 @pytest.mark.parametrize(
-    ("centre", "axes"), [((0.3, 0.2, 4.5), (2.0, 2.0, 1.5)), ((-1.0, 2.0, 8.0), (4.0, 3.0, 0.5))]
+    ("centre", "axes"),
+    [
+        ((0.3, 0.2, 4.5), (2.0, 2.0, 1.5)),
+        ((-1.0, 2.0, 8.0), (4.0, 3.0, 0.5)),
+        ((0.3, 0.2, 8.0), (4.0, 4.0, 4.0)),
+        ((-1.0, 2.0, 12.0), (3.0, 5.0, 5.0)),
+    ],
 )
-def test_single_crown_shadow_centroid(
-    elevation_deg: float, azimuth_deg: float, centre: tuple, axes: tuple
-) -> None:
+def test_single_crown_shadow_centroid(elevation_deg: float, centre: tuple, axes: tuple) -> None:
     """The mass centroid of s at ground level lies h·cot(e) from the crown along the anti-solar
-    azimuth, within one voxel, h the crown centre height. (For tall, deep crowns the centroid sits
-    lower in the crown: the weights b^(−q/s_z) favour the voxels nearest the ground.)"""
-    grid = Grid.covering((-40, -40, 40, 40), 1.0)
-    s = _ground_shadow(centre, axes, 0.2, _sun(elevation_deg, azimuth_deg), grid)
+    azimuth, within one voxel, h the crown centre height, for shallow and deep crowns and suns from
+    every quarter; the whole shadow lies on the grid (its total is κ·Σ a_v·b^(−q·v/s_z))."""
+    grid = Grid.covering((-70, -70, 70, 70), 1.0)
     rows, cols = np.indices(grid.shape)
     xy = grid.pixel_to_world_xy(np.column_stack([cols.ravel() + 0.5, rows.ravel() + 0.5]))
-    centroid = (s.ravel()[:, None] * xy).sum(axis=0) / s.sum()
-    az = math.radians(azimuth_deg)
-    expected = np.array(centre[:2]) - centre[2] / math.tan(math.radians(elevation_deg)) * np.array(
-        [math.sin(az), math.cos(az)]
-    )
-    assert np.linalg.norm(centroid - expected) < 1.0
+    for azimuth_deg in (0.0, 45.0, 100.0, 135.0, 180.0, 225.0, 250.0, 315.0):
+        s, total = _ground_shadow(centre, axes, 0.2, _sun(elevation_deg, azimuth_deg), grid)
+        assert s.sum() == pytest.approx(total, rel=1e-9)
+        centroid = (s.ravel()[:, None] * xy).sum(axis=0) / s.sum()
+        az = math.radians(azimuth_deg)
+        expected = np.array(centre[:2]) - centre[2] / math.tan(math.radians(elevation_deg)) * np.array(
+            [math.sin(az), math.cos(az)]
+        )
+        assert np.linalg.norm(centroid - expected) < 1.0, azimuth_deg
 
 
 def test_single_voxel_pyramid_is_exact() -> None:
     """One voxel at layer 6, sun from the south-west: the ground shadow is a 13 × 13 square of value
-    a·b^(−6/s_z), shifted to the north-east (rows shrink northward) by rint(6·(s_y, −s_x)/s_z)."""
+    a·κ·b^(−6/s_z)/13², shifted to the north-east (rows shrink northward) by rint(6.5·(s_y, −s_x)/s_z)."""
     a = np.zeros((7, 40, 40), dtype=np.float32)
     a[6, 20, 20] = 0.25
     sun = _sun(50.0, 225.0)
-    weights, offsets = layer_kernels(sun, 7, 1.0, 2.0)
+    weights, offsets = layer_kernels(sun, 7, 1.0, 2.0, 1.5)
     s = propagate(a, weights, offsets)[0]
     dr, dc = offsets[0, 6]
-    assert dr == round(-6 * math.cos(math.radians(45)) / math.tan(math.radians(50))) < 0 and dc == -dr
+    assert dr == round(-6.5 * math.cos(math.radians(45)) / math.tan(math.radians(50))) < 0 and dc == -dr
     expected = np.zeros((40, 40))
-    expected[20 + dr - 6 : 20 + dr + 7, 20 + dc - 6 : 20 + dc + 7] = 0.25 * 2.0 ** (-6 / sun[0, 2])
+    expected[20 + dr - 6 : 20 + dr + 7, 20 + dc - 6 : 20 + dc + 7] = (
+        0.25 * 1.5 * 2.0 ** (-6 / sun[0, 2]) / 169
+    )
     np.testing.assert_allclose(s, expected, rtol=1e-6, atol=1e-12)
 
 
@@ -140,7 +152,7 @@ def test_fast_propagation_equals_reference() -> None:
             np.float32
         )
         for e, az in suns:
-            weights, offsets = layer_kernels(_sun(e, az), nz, 1.0, 1.6)
+            weights, offsets = layer_kernels(_sun(e, az), nz, 1.0, 1.6, 1.3)
             ref = propagate_reference(a, weights[0], offsets[0])
             fast = propagate(a, weights, offsets, ground_only=False)[0]
             np.testing.assert_allclose(fast, ref, rtol=1e-9, atol=1e-12)
@@ -181,25 +193,28 @@ def test_building_shadow_on_path_cells() -> None:
     assert result.path_shade_by_hour[1] == 0.0
 
 
-def test_calibration_of_b() -> None:
-    """Mean shade under each tree species' mean crown (vertical sun) against 1 − τ: the fitted b
-    gives a residual RMS ≤ 0.25 over the tree species, and b ± 0.1 is no better."""
+def test_calibration_of_gain() -> None:
+    """Mean shade under each tree species' mean crown (vertical sun) against 1 − τ: the fitted gain κ
+    (b = 1) gives residual RMS ≤ 0.10, |mean| ≤ 0.03 and max ≤ 0.20 over the 32 tree species
+    (measured 0.097, +0.017, 0.19), and κ ± 10 % is no better."""
     trees = [s for s in LIB.species if s.cls != "shrub"]
+    assert len(trees) == 32
 
-    def residuals(b: float) -> np.ndarray:
-        config = ShadeConfig(attenuation_b=b)
-        return np.array(
-            [
-                shade_under_crown(*s.z_mean[:4], s.crown_base_ratio, config) - (1 - s.transmissivity)
-                for s in trees
-            ]
-        )
+    def residuals(gain: float) -> np.ndarray:
+        config = ShadeConfig(gain=gain)
+        shade = []
+        for s in trees:
+            a_m, b_m, c_m, k_shade = s.z_mean[:4]
+            shade.append(shade_under_crown(a_m, b_m, c_m, k_shade, s.crown_base_ratio, config))
+        return np.array(shade) - np.array([1 - s.transmissivity for s in trees])
 
-    b = ShadeConfig().attenuation_b
-    rms = float(np.sqrt(np.mean(residuals(b) ** 2)))
-    assert rms <= 0.25
-    assert abs(float(np.mean(residuals(b)))) < 0.15
-    for other in (b - 0.1, b + 0.1):
+    config = ShadeConfig()
+    assert config.attenuation_b == 1.0
+    fitted = residuals(config.gain)
+    rms = float(np.sqrt(np.mean(fitted**2)))
+    assert rms <= 0.10
+    assert abs(float(np.mean(fitted))) <= 0.03 and float(np.abs(fitted).max()) <= 0.20
+    for other in (0.9 * config.gain, 1.1 * config.gain):
         assert np.sqrt(np.mean(residuals(other) ** 2)) >= rms
 
 
@@ -234,7 +249,7 @@ def test_empty_site_has_no_shade_and_evaluation_is_deterministic() -> None:
     assert np.all(empty.field == 0.0) and empty.path_area_m2 == pytest.approx(120.0, rel=0.02)
     rng = np.random.default_rng(3)
     xy = [tuple(p) for p in rng.uniform(-25, 25, (12, 2))]
-    z = [(r, r, 3 * r, 0.2, 2.0, 0.5) for r in rng.uniform(1, 4, 12)]
+    z: list[tuple[float, ...]] = [(r, r, 3 * r, 0.2, 2.0, 0.5) for r in rng.uniform(1, 4, 12)]
     scene = _scene(site, xy, z)
     first, second = model.evaluate(scene), ShadeModel(site, masks, sun).evaluate(scene)
     assert 0 < first.path_shade < 1 and first.path_shade == second.path_shade
@@ -257,7 +272,10 @@ def test_no_paths_gives_nan() -> None:
 def test_bad_config_and_sunless_path() -> None:
     for kwargs in (
         {"voxel_m": 0.0},
-        {"attenuation_b": 1.0},
+        {"attenuation_b": 0.99},
+        {"attenuation_b": math.inf},
+        {"gain": 0.0},
+        {"gain": math.nan},
         {"capacity": -1.0},
         {"shaded_threshold": 0.0},
         {"pad_m": -1.0},
@@ -265,7 +283,7 @@ def test_bad_config_and_sunless_path() -> None:
         {"subsamples": 0},
     ):
         with pytest.raises(ConfigError):
-            ShadeConfig(**kwargs)  # type: ignore[arg-type]
+            ShadeConfig(**kwargs)
     site = _site()
     empty = SunPath(
         date=__import__("datetime").date(2025, 12, 21),

@@ -27,18 +27,26 @@ Scoring
     C)/C ≥ θ]) / Σ A_n with θ = ``shaded_threshold`` = 0.5. The aggregates are the means over the
     hours; a lot without paths gives NaN.
 
-Calibration of b
-    b = :data:`ATTENUATION_B` = 1.98 m⁻¹ minimises (grid search, step 0.01, v = 1 m, n = 2, vertical
-    sun) the RMS difference between the mean shade value over the ground cells under each tree
-    species' mean crown (cell centres inside the footprint ellipse; :func:`shade_under_crown`) and
-    1 − τ, τ the species' leaf-on transmissivity. Over the 32 tree species: RMS 0.24, mean +0.12,
-    max 0.54 (Cornus florida, τ = 0.73); shrubs (sub-voxel crowns) are not part of the fit
-    (``tests/test_shade.py``). The fit is poor by construction: the ground shadow of this model is
-    governed by the height of the crown's lowest voxels above the ground (w_q), not by τ. A b close
-    to 1 saturates s ≫ C under and around every crown (shade 1 everywhere, RMS 0.27); b > 2.1 makes
-    large crowns nearly shadowless. With b ≈ 2 the weights favour the lowest crown voxels, so the
-    shadow of a deep crown is centred below its centre height, and lower suns (w_q ∝ b^(−q/s_z))
-    cast weaker vegetation shadows.
+Calibration of the gain
+    The propagation weights are w_q = κ·b^(−q·v/s_z)/(2q + 1)² (a mass-conserving pyramid, a
+    documented departure from METHODS; see :mod:`greenscapes.sim.shadow_propagation`). With
+    b = :data:`ATTENUATION_B` = 1 (no attenuation: every voxel casts the same total shadow κ·a_v, which
+    centres the shadow of a crown at the ground projection of its centre) the shade under a crown
+    with a vertical sun is
+
+        s(r, c) = κ·Σ_q ā_q(r, c),   ā_q(r, c) = Σ_{|p|, |p′| ≤ q} a(r + p, c + p′, q) / (2q + 1)²
+
+    (ā_q the mean voxel weight of layer q over the (2q + 1)² columns centred on the cell),
+
+    and κ = :data:`GAIN` = 1.32 minimises (grid search, step 0.01, v = 1 m, n = 2, vertical sun) the
+    RMS difference between the mean shade value over the ground cells under each tree species' mean
+    crown (cell centres inside the footprint ellipse; :func:`shade_under_crown`) and 1 − τ, τ the
+    species' leaf-on transmissivity. Over the 32 tree species: RMS 0.097, mean +0.017, max 0.19
+    (Betula pendula, −0.19); κ ± 10 % gives RMS 0.109 / 0.106 (``tests/test_shade.py``). Shrubs
+    (sub-voxel crowns) are not part of the fit (their RMS is 0.094). A joint fit of b with κ is
+    hardly better — b = 1.02, κ = 1.52: RMS 0.095 — and b ≥ 1.2 is much worse (RMS ≥ 0.30), so b
+    stays 1. The METHODS weights b^(−q·v/s_z) without the normalisation fit at best with b = 1.98:
+    RMS 0.24, mean +0.12, max 0.54.
 """
 
 from __future__ import annotations
@@ -67,8 +75,10 @@ if TYPE_CHECKING:
     from greenscapes.scene import Scene
     from greenscapes.sim.sun import SunPath
 
-#: Calibrated attenuation base b [per metre of path] (see the module docstring).
-ATTENUATION_B = 1.98
+#: Attenuation base b [per metre of path]: 1, no attenuation (see the module docstring).
+ATTENUATION_B = 1.0
+#: Calibrated gain κ [-]: the total ground shadow of a voxel of weight a_v (module docstring).
+GAIN = 1.32
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,7 +90,10 @@ class ShadeConfig:
     voxel_m
         Voxel side v [m].
     attenuation_b
-        b > 1: a voxel's contribution q layers down is weighted b^(−q·v/s_z).
+        b ≥ 1 [per metre of path]: a voxel's shadow q layers down is weighted b^(−q·v/s_z).
+    gain
+        κ > 0: the shadow a voxel of weight a_v spreads over a layer q layers down totals
+        κ·a_v·b^(−q·v/s_z).
     capacity
         C > 0: the shadow that means full shade.
     shaded_threshold
@@ -95,6 +108,7 @@ class ShadeConfig:
 
     voxel_m: float = 1.0
     attenuation_b: float = ATTENUATION_B
+    gain: float = GAIN
     capacity: float = 1.0
     shaded_threshold: float = 0.5
     pad_m: float = 12.0
@@ -104,7 +118,8 @@ class ShadeConfig:
     def __post_init__(self) -> None:
         checks = [
             (self.voxel_m > 0 and math.isfinite(self.voxel_m), "voxel_m must be a positive length"),
-            (self.attenuation_b > 1 and math.isfinite(self.attenuation_b), "attenuation_b must exceed 1"),
+            (self.attenuation_b >= 1 and math.isfinite(self.attenuation_b), "attenuation_b must be ≥ 1"),
+            (self.gain > 0 and math.isfinite(self.gain), "gain must be positive"),
             (self.capacity > 0 and math.isfinite(self.capacity), "capacity must be positive"),
             (0 < self.shaded_threshold <= 1, "shaded_threshold must lie in (0, 1]"),
             (self.pad_m >= 0 and math.isfinite(self.pad_m), "pad_m must be ≥ 0"),
@@ -217,7 +232,9 @@ def shade_under_crown(
         n_layers,
         config.subsamples,
     )
-    weights, offsets = layer_kernels(np.array([[0.0, 0.0, 1.0]]), n_layers, v, config.attenuation_b)
+    weights, offsets = layer_kernels(
+        np.array([[0.0, 0.0, 1.0]]), n_layers, v, config.attenuation_b, config.gain
+    )
     s = propagate(a, weights, offsets, bbox=bbox)[0]
     xy = grid.pixel_to_world_xy(
         np.stack(np.meshgrid(np.arange(grid.width_px) + 0.5, np.arange(grid.height_px) + 0.5), -1).reshape(
@@ -302,7 +319,9 @@ class ShadeModel:
             self.building_all[i] = np.divide(
                 shaded_px, all_counts, out=np.zeros(ny * nx), where=all_counts > 0
             )
-        self.weights, self.offsets = layer_kernels(sun.vectors, config.n_layers, v, config.attenuation_b)
+        self.weights, self.offsets = layer_kernels(
+            sun.vectors, config.n_layers, v, config.attenuation_b, config.gain
+        )
 
     def voxel_weights(self, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
         """(a, bbox) of :func:`voxelize_crowns` for the scene's crowns, as tall as its highest crown."""

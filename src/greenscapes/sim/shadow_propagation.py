@@ -20,14 +20,36 @@ Propagation
     for q = 0 … q_max: a pyramid widening by one voxel per layer, sheared toward the anti-solar
     direction. For the unit vector ŝ toward the sun (s_z > 0):
 
-        w_q = b^(−q·v/s_z),   Δc_q = rint(−q·s_x/s_z),   Δr_q = rint(+q·s_y/s_z)
+        w_q = κ·b^(−q·v/s_z) / (2q + 1)²,
+        Δc_q = rint(−(q + ½)·s_x/s_z),   Δr_q = rint(+(q + ½)·s_y/s_z)
 
-    (the path through q layers is q·v/s_z long; rows grow southward). Offsets are rounded to the
-    nearest voxel (``numpy.rint``, ties to even; the position error is ≤ v/2 per layer and does not
-    depend on the scene, so the metric stays continuous in the crown sizes). q_max spans the whole
-    grid (q_max + 1 = ``max_height_m``/v layers): a 20 m crown shades the ground. It is a linear
-    convolution: per source layer k a box sum of side 2q + 1 over a summed-area table, shifted by
-    (Δr_q, Δc_q) — :func:`propagate` (numba); :func:`propagate_reference` is the per-voxel loop.
+    with the gain κ > 0 [-] and the attenuation base b ≥ 1 [per metre of path] (defaults κ = 1.32,
+    b = 1, calibrated in :mod:`greenscapes.sim.shade`). s[j] is the shadow on the floor
+    z = j·v of layer j, so the ground layer holds the shadow on the ground plane z = 0: the drop from
+    the centre of the source voxel, z = (k + ½)·v, to the floor of layer k − q is (q + ½)·v, which
+    the ray toward the anti-solar direction crosses with the horizontal offset (q + ½)·v·(−s_x, −s_y)/s_z
+    (rows grow southward). Offsets are rounded to the nearest voxel (``numpy.rint``, ties to even;
+    the position error is ≤ v/2 per layer and does not depend on the scene, so the metric stays
+    continuous in the crown sizes).
+
+    Departure from METHODS ("Path shade — shadow propagation": Δs = a·b^(−q) with b > 1, no
+    normalisation). There a voxel's total shadow on the layer q below is (2q + 1)²·b^(−q/s_z), which
+    depends strongly on q, so the voxels nearest the ground dominate and the shadow of a deep crown
+    is centred well short of its projection (at b = 1.98 and sun elevations 30–70°, by up to 5.2 m
+    for a crown centred at 8 m with semi-axes 4 m, up to 7.1 m for one centred at 12 m with
+    semi-height 5 m). Dividing by the pyramid area makes every voxel cast the same total shadow
+    κ·a_v·b^(−q·v/s_z), and with b = 1 the propagation conserves mass like the direct beam: the
+    shadow of a centrally symmetric crown is centred at the ground projection of its centre,
+    h·cot(elevation) along the anti-solar azimuth (to within the rounding; ``tests/test_shade.py``
+    checks one voxel). The ground shadow at a point is then κ times the sum over the layers above it
+    of the mean voxel weight in the 45° inverted pyramid (sheared toward the sun) with its apex at the
+    point, a cone-averaged optical sum. b > 1 is still accepted; it weakens the shadow of the higher
+    voxels, the more so the lower the sun, and moves the centroid back toward the crown base.
+
+    q_max spans the whole grid (q_max + 1 = ``max_height_m``/v layers): a 20 m crown shades the
+    ground. It is a linear convolution: per source layer k a box sum of side 2q + 1 over a
+    summed-area table, shifted by (Δr_q, Δc_q) — :func:`propagate` (numba);
+    :func:`propagate_reference` is the per-voxel loop.
 """
 
 from __future__ import annotations
@@ -145,9 +167,24 @@ def voxelize_crowns(
 
 
 def layer_kernels(
-    sun_vectors: np.ndarray, n_layers: int, voxel_m: float, b: float
+    sun_vectors: np.ndarray, n_layers: int, voxel_m: float, b: float, gain: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per-sun layer weights w_q = b^(−q·v/s_z) and offsets (Δr_q, Δc_q) = rint(q·s_y/s_z, −q·s_x/s_z).
+    """Per-sun layer weights and offsets of the sheared pyramid (module docstring).
+
+    w_q = κ·b^(−q·v/s_z)/(2q + 1)² and (Δr_q, Δc_q) = rint((q + ½)·s_y/s_z, −(q + ½)·s_x/s_z).
+
+    Parameters
+    ----------
+    sun_vectors
+        (k, 3) unit vectors ŝ toward the sun (east, north, up), s_z > 0.
+    n_layers
+        Number of layers q = 0 … n_layers − 1.
+    voxel_m
+        Voxel side v [m].
+    b
+        Attenuation base b ≥ 1 [per metre of path].
+    gain
+        κ > 0: the total ground shadow of one voxel of weight a_v is κ·a_v·b^(−q·v/s_z).
 
     Returns
     -------
@@ -159,8 +196,9 @@ def layer_kernels(
         raise ConfigError("shade: every sun vector must point above the horizon (s_z > 0)")
     q = np.arange(n_layers, dtype=np.float64)
     tan_y, tan_x = s[:, 1:2] / s[:, 2:3], s[:, 0:1] / s[:, 2:3]
-    weights = np.power(b, -q * voxel_m / s[:, 2:3])
-    offsets = np.stack([np.rint(q * tan_y), np.rint(-q * tan_x)], axis=-1).astype(np.int64)
+    weights = gain * np.power(b, -q * voxel_m / s[:, 2:3]) / (2.0 * q + 1.0) ** 2
+    drop = q + 0.5
+    offsets = np.stack([np.rint(drop * tan_y), np.rint(-drop * tan_x)], axis=-1).astype(np.int64)
     return weights, offsets
 
 
