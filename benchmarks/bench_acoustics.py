@@ -2,12 +2,14 @@
 
     NUMBA_NUM_THREADS=1 OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python benchmarks/bench_acoustics.py
 
-Scenes: the demo site (Vanha kirkkopuisto) with the "agroecological" layout and Kaisaniemen puisto
-(relation/6627217 of the Helsinki extract) with the "picturesque" layout, both seed 0 (built like
-``bench_views._scene``). Per scene: the site set-up (:class:`AcousticModel`, once) and, per
-evaluation, the stages voxelise (crowns → vegetation voxels and coefficients), assemble (restore the
-previous rows, write the new ones), solve (PCG from the free field) and receivers (interpolation,
-ΔL, slices); medians over ``--repeat`` evaluations after one warm-up. Targets for one evaluation:
+Scenes as ``bench_evaluate``: the demo site (Vanha kirkkopuisto) with the agroecological proposal
+and Kaisaniemen puisto (relation/6627217 of the Helsinki extract) with the proposal for "picturesque
+clumps and open lawns", both seed 0, repaired. Per scene: the site set-up (:class:`AcousticModel`,
+once) and, per evaluation, the stages voxelise (crowns → vegetation voxels and coefficients),
+assemble (restore the previous rows, write the new ones), solve (PCG from the free field) and
+receivers (interpolation, ΔL, slices); min and median over ``--repeat`` evaluations after one
+warm-up; the accuracy ``max_receiver_error_db`` = max_r |ΔL_r − ΔL_r,tight| [dB] against a solve to
+relative residual 10⁻¹⁰ (and receiver changes ≤ 10⁻⁶ dB). Targets for one evaluation:
 :data:`TARGETS_S`.
 """
 
@@ -22,16 +24,16 @@ from pathlib import Path
 
 import numpy as np
 
-from greenscapes.config import SiteConfig
-from greenscapes.pipeline import load_site, style_scene
 from greenscapes.scene import Scene
 from greenscapes.sim.acoustic_grid import AcousticConfig, Crowns, vegetation_fields
 from greenscapes.sim.acoustics import AcousticModel
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from tests.paths import HELSINKI
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_evaluate import HELSINKI, _scene
 
 TARGETS_S = {"vanha_kirkkopuisto": 0.060, "kaisaniemi": 0.250}
+#: Reference solve: relative residual and receiver tolerance [dB].
+TIGHT_RTOL, TIGHT_TOL_DB = 1e-10, 1e-6
 
 
 def _stages(model: AcousticModel, scene: Scene) -> tuple[dict[str, float], int]:
@@ -63,6 +65,8 @@ def bench(name: str, scene: Scene, repeat: int) -> dict[str, object]:
     totals = [_evaluate_s(model, scene) for _ in range(repeat)]
     stages = [_stages(model, scene) for _ in range(repeat)]
     result = model.evaluate(scene)
+    tight = model.result(*model.solve_loaded(rtol=TIGHT_RTOL, tol_db=TIGHT_TOL_DB))
+    error_db = float(np.max(np.abs(result.attenuation_db - tight.attenuation_db)))
     cells = vegetation_fields(Crowns.from_scene(scene), model.grid, model.building, model.config)[0]
     median = statistics.median(totals)
     return {
@@ -73,8 +77,12 @@ def bench(name: str, scene: Scene, repeat: int) -> dict[str, object]:
         "vegetation_voxels": len(cells),
         "setup_s": round(setup_s, 3),
         "evaluate_s": round(median, 4),
+        "evaluate_min_s": round(min(totals), 4),
         "stages_s": {k: round(statistics.median(s[0][k] for s in stages), 4) for k in stages[0][0]},
         "iterations": stages[0][1],
+        "tight_iterations": tight.iterations,
+        "max_receiver_error_db": round(error_db, 5),
+        "acoustic_db_error": round(abs(result.acoustic_db - tight.acoustic_db), 6),
         "acoustic_db": round(result.acoustic_db, 4),
         "attenuation_db": [round(float(v), 3) for v in result.attenuation_db],
         "target_s": TARGETS_S[name],
@@ -88,8 +96,8 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
     scenes = {
-        "vanha_kirkkopuisto": style_scene(load_site(None, None, SiteConfig()), "agroecological"),
-        "kaisaniemi": style_scene(load_site(HELSINKI, "relation/6627217", SiteConfig()), "picturesque"),
+        "vanha_kirkkopuisto": _scene(None, None, "agroecological"),
+        "kaisaniemi": _scene(HELSINKI, "relation/6627217", "picturesque clumps and open lawns"),
     }
     out = [bench(name, scene, args.repeat) for name, scene in scenes.items()]
     print(json.dumps({"numpy": np.__version__, "results": out}, indent=2))

@@ -6,15 +6,27 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+import pyamg
 import pytest
+import scipy.sparse as sp
 import shapely
 
 from greenscapes.config import SiteConfig
 from greenscapes.errors import ConfigError, InputError
 from greenscapes.pipeline import load_site
 from greenscapes.report.acoustic_plots import acoustic_slice_picture, transient_picture
-from greenscapes.sim.acoustic_grid import AcousticConfig, Crowns, VoxelGrid, free_path_m, mean_chord_m
-from greenscapes.sim.acoustics import AcousticModel, road_source_xy
+from greenscapes.sim.acoustic_grid import (
+    AcousticConfig,
+    Crowns,
+    VoxelGrid,
+    free_path_m,
+    mean_chord_m,
+    stencil_form,
+    stencil_gauss_seidel,
+    stencil_matrix,
+    update_stencil_form,
+)
+from greenscapes.sim.acoustics import MAX_COARSE, AcousticModel, road_source_xy
 
 H = 2.0
 
@@ -141,7 +153,8 @@ def test_deterministic_and_jacobi_agrees(strip: AcousticModel) -> None:
 @pytest.mark.parametrize(
     "bad",
     [{"voxel_m": 0.0}, {"leaf_absorption": 1.5}, {"preconditioner": "ilu"}, {"rtol": -1.0},
-     {"stability_safety": 1.0}, {"receiver_height_m": 30.0}, {"n_receivers": 0}],
+     {"stability_safety": 1.0}, {"receiver_height_m": 30.0}, {"n_receivers": 0},
+     {"receiver_tol_db": 0.0}],
 )  # fmt: skip
 def test_bad_config(bad: dict[str, object]) -> None:
     with pytest.raises(ConfigError):
@@ -165,3 +178,73 @@ def test_demo_site_source_receivers_and_no_road() -> None:
         AcousticModel(no_road, masks)
     with pytest.raises(InputError, match="outside the site"):
         AcousticModel(site, masks, source=(1e5, 0.0))
+
+
+def test_far_receivers_match_a_tight_solve() -> None:
+    """Three walls with alternating gaps between the source and the far receivers (Ē there 10³–10¹⁰
+    below the near receiver's): every ΔL within 0.05 dB of a 10⁻¹⁰ solve. The residual stop alone
+    with the constant-candidate hierarchy (the former solver) was off by 0.09 dB at the farthest."""
+    grid = VoxelGrid((0.0, 0.0), (8, 30, 100), H)
+    building = np.zeros(grid.shape, bool)
+    building[:6, 4:30, 20:24] = True  # wall at x = 40–48 m, gap at y < 8 m
+    building[:6, 0:22, 50:54] = True  # wall at x = 100–108 m, gap at y > 44 m
+    building[:6, 4:30, 75:79] = True  # wall at x = 150–158 m, gap at y < 8 m
+    receivers = np.array([[20.0, 30.0, 2.0], [80.0, 30.0, 2.0], [130.0, 50.0, 2.0], [190.0, 50.0, 2.0]])
+    belts = [_belt(30.0, 12.0, 10.0, 24.0), _belt(76.0, 30.0, 8.0, 50.0), _belt(120.0, 50.0, 8.0, 20.0)]
+    crowns = Crowns(
+        *(np.concatenate([getattr(b, f.name) for b in belts]) for f in dataclasses.fields(Crowns))
+    )
+    model = AcousticModel.from_grid(grid, building, np.array([6.0, 30.0, 0.5]), receivers, AcousticConfig())
+    free = model.at_receivers(model.free)
+    assert free[0] / free[1:].max() > 1e3 and free[0] / free[-1] > 1e9
+    result = model.evaluate_crowns(crowns)
+    tight = model.result(*model.solve_loaded(rtol=1e-10, tol_db=1e-6))
+    assert np.all(result.attenuation_db[1:] > 0.5)
+    np.testing.assert_allclose(result.attenuation_db, tight.attenuation_db, atol=0.05)
+    assert result.acoustic_db == pytest.approx(tight.acoustic_db, abs=0.05)
+
+
+def test_stencil_gauss_seidel_equals_the_csr_sweep() -> None:
+    """The stencil-form sweep of the finest level against pyamg's CSR Gauss–Seidel (forward, then
+    backward) on a random symmetric 7-point operator, and after rewriting some of its rows (the
+    stencil form keeps the upper neighbours only: A must stay symmetric)."""
+    shape = (3, 4, 5)
+    rng = np.random.default_rng(3)
+    a = stencil_matrix(shape)
+    off = a.copy()
+    off.data[:] = -rng.uniform(0.1, 1.0, len(a.data))
+    off = sp.triu(off, k=1)
+    off = (off + off.T).tocsr()
+    matrix = off + sp.diags(-np.asarray(off.sum(axis=1)).ravel() + rng.uniform(0.5, 1.0, a.shape[0]))
+    matrix = matrix.tocsr()
+    matrix.sort_indices()
+    inv_diag, face = stencil_form(matrix, shape)
+    b = rng.normal(size=a.shape[0])
+    for _ in range(2):
+        x = rng.normal(size=a.shape[0])
+        fast = x.astype(np.float32)
+        stencil_gauss_seidel(fast, b.astype(np.float32), inv_diag, face, shape)
+        ref = x.copy()
+        n = len(b)
+        for start, stop, step in ((0, n, 1), (n - 1, -1, -1)):
+            pyamg.amg_core.gauss_seidel(matrix.indptr, matrix.indices, matrix.data, ref, b, start, stop, step)
+        np.testing.assert_allclose(fast, ref, rtol=1e-4, atol=1e-5)
+        rows = np.array([0, 7, 31, 59])  # new decay on these rows (A stays symmetric)
+        diagonal = matrix.indptr[rows] + np.array([np.flatnonzero(matrix[r].indices == r)[0] for r in rows])
+        matrix.data[diagonal] *= 1.5
+        update_stencil_form(matrix, shape, rows, inv_diag, face)
+
+
+def test_single_level_hierarchy_solves_exactly() -> None:
+    """A grid below the coarsest size: the preconditioner is the dense Cholesky factor of the
+    free-field matrix, and ΔL still matches a tight solve."""
+    grid = VoxelGrid((0.0, 0.0), (3, 8, 12), H)
+    model = AcousticModel.from_grid(grid, np.zeros(grid.shape, bool), np.array([3.0, 8.0, 0.5]),
+                                    np.array([[20.0, 8.0, 2.0]]), AcousticConfig())  # fmt: skip
+    assert grid.size <= MAX_COARSE
+    result = model.evaluate_crowns(_belt(12.0, 8.0, 4.0, 10.0))
+    tight = model.result(*model.solve_loaded(rtol=1e-12, tol_db=1e-8))
+    assert result.iterations > 0 and result.attenuation_db[0] > 0
+    np.testing.assert_allclose(
+        result.attenuation_db, tight.attenuation_db, atol=AcousticConfig().receiver_tol_db
+    )

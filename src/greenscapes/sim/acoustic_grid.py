@@ -104,11 +104,12 @@ class AcousticConfig:
     n_receivers
         Receivers along the paths in the lot.
     rtol
-        Conjugate gradients stop when the residual falls to ``rtol`` times the initial residual
-        ‖q − A·Ē_free‖ of the warm start: 10⁻³ (receiver levels within 0.001 dB of a 10⁻¹⁰ solve on
-        the test strip; acoustic_db exact to 10⁻⁴ dB on Kaisaniemi, but there the receivers
-        > 200 m from the source, where Ē is ~10⁻⁸ of its peak, are off by up to 2 dB: use 10⁻⁷
-        for per-receiver values on large sites).
+        First stop test of conjugate gradients (``acoustics`` module docstring): the residual at
+        most ``rtol`` times the initial residual ‖q − A·Ē_free‖: 10⁻³ (acoustic_db exact to 10⁻⁴ dB
+        on Kaisaniemi; it does not control the far receivers, where Ē is 10⁻¹⁵ of its peak).
+    receiver_tol_db
+        Second stop test, τ [dB]: every receiver's level changed by at most τ over the last
+        iteration. 0.05 dB: per-receiver ΔL within 0.03 dB of a 10⁻¹⁰ solve on the benchmark sites.
     max_iterations
         Iteration limit of conjugate gradients.
     preconditioner
@@ -133,13 +134,15 @@ class AcousticConfig:
     receiver_height_m: float = 2.0
     n_receivers: int = 8
     rtol: float = 1e-3
+    receiver_tol_db: float = 0.05
     max_iterations: int = 500
     preconditioner: str = "amg"
     stability_safety: float = 0.9
 
     def __post_init__(self) -> None:
         positive = ("voxel_m", "height_m", "speed_of_sound_m_s", "air_free_path_m", "source_energy_j",
-                    "building_decay_per_s", "rtol", "max_iterations", "n_receivers")  # fmt: skip
+                    "building_decay_per_s", "rtol", "receiver_tol_db", "max_iterations",
+                    "n_receivers")  # fmt: skip
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"acoustics: {name} must be > 0, got {getattr(self, name)!r}")
@@ -510,3 +513,82 @@ def touched_rows(cells: np.ndarray, grid: VoxelGrid) -> np.ndarray:
                     (k > 0, -nx * ny), (k < nz - 1, nx * ny)):  # fmt: skip
         mark[cells[ok] + off] = True
     return np.flatnonzero(mark)
+
+
+@njit(cache=True)
+def _stencil_rows(rows, indptr, indices, data, shape, inv_diag, face):  # pragma: no cover - numba
+    """Copy CSR rows of A into the stencil form of :func:`stencil_gauss_seidel` (float32)."""
+    _, ny, nx = shape
+    sy, sz = nx, nx * ny
+    for r in rows:
+        face[0, r] = 0.0
+        face[1, r] = 0.0
+        face[2, r] = 0.0
+        for p in range(indptr[r], indptr[r + 1]):
+            off = indices[p] - r
+            if off == 0:
+                inv_diag[r] = 1.0 / data[p]
+            elif off == 1:
+                face[0, r] = data[p]
+            elif off == sy:
+                face[1, r] = data[p]
+            elif off == sz:
+                face[2, r] = data[p]
+
+
+def stencil_form(matrix: sp.csr_matrix, shape: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """A 7-point matrix of :func:`stencil_matrix`'s pattern as float32 (size,) 1/A_ii and (3, size)
+    A_{i,i+1}, A_{i,i+nx}, A_{i,i+nx·ny} (0 past the last layer); :func:`update_stencil_form` after
+    changes of its rows."""
+    size = matrix.shape[0]
+    inv_diag, face = np.zeros(size, dtype=np.float32), np.zeros((3, size), dtype=np.float32)
+    update_stencil_form(matrix, shape, np.arange(size), inv_diag, face)
+    return inv_diag, face
+
+
+def update_stencil_form(
+    matrix: sp.csr_matrix, shape: tuple[int, int, int], rows: np.ndarray, inv_diag: np.ndarray,
+    face: np.ndarray,
+) -> None:  # fmt: skip
+    """Rewrite the rows ``rows`` of a :func:`stencil_form` from the CSR matrix."""
+    _stencil_rows(np.ascontiguousarray(rows, dtype=np.int64), matrix.indptr, matrix.indices, matrix.data,
+                  shape, inv_diag, face)  # fmt: skip
+
+
+@njit(cache=True)
+def _stencil_sweep(x, b, inv_diag, face, shape, forward):  # pragma: no cover - numba
+    """One Gauss–Seidel sweep, lexicographic order (``forward``) or its reverse."""
+    nz, ny, nx = shape
+    sy, sz = nx, nx * ny
+    fx, fy, fz = face[0], face[1], face[2]
+    for kk in range(nz):
+        k = kk if forward else nz - 1 - kk
+        for jj in range(ny):
+            j = jj if forward else ny - 1 - jj
+            base = k * sz + j * sy
+            for ii in range(nx):
+                i = ii if forward else nx - 1 - ii
+                r = base + i
+                s = b[r]
+                if i > 0:
+                    s -= fx[r - 1] * x[r - 1]
+                if i < nx - 1:
+                    s -= fx[r] * x[r + 1]
+                if j > 0:
+                    s -= fy[r - sy] * x[r - sy]
+                if j < ny - 1:
+                    s -= fy[r] * x[r + sy]
+                if k > 0:
+                    s -= fz[r - sz] * x[r - sz]
+                if k < nz - 1:
+                    s -= fz[r] * x[r + sz]
+                x[r] = s * inv_diag[r]
+
+
+def stencil_gauss_seidel(
+    x: np.ndarray, b: np.ndarray, inv_diag: np.ndarray, face: np.ndarray, shape: tuple[int, int, int]
+) -> None:
+    """One symmetric Gauss–Seidel sweep (forward, then backward, lexicographic order) in place on
+    float32 ``x`` for A·x = b, A in :func:`stencil_form` — the CSR sweep without index look-ups."""
+    _stencil_sweep(x, b, inv_diag, face, shape, True)
+    _stencil_sweep(x, b, inv_diag, face, shape, False)

@@ -26,17 +26,33 @@ Site set-up (:class:`AcousticModel`, once per site):
   centres of the path pixels inside the lot (outside buildings; all lot pixels if fewer path pixels
   than receivers): the first is the pixel nearest the source, each next one the pixel farthest from
   those chosen (ties: the first in raster order) — deterministic and evenly spread over the network;
-- the free-field operator, its smoothed-aggregation AMG hierarchy (pyamg) and the free field Ē_free
-  (solved to ``rtol``·10⁻³).
+- the free-field operator A_free and Ē_free in two stages: (1) PCG preconditioned by a smoothed-
+  aggregation hierarchy (pyamg) with the constants as near-null space, stopped at the relative
+  residual :data:`FREE_FIELD_RTOL`; (2) a second hierarchy with Ē_free itself as near-null space
+  (A_free·Ē_free = 0 away from the source voxel, so its coarse spaces hold fields Ē_free·(smooth
+  factor): the relative correction the vegetation causes, to the same relative accuracy at receivers
+  where Ē is 10⁻¹⁵ of its peak as near the source), then PCG from the stage-1 field until the stop
+  below with τ = :data:`FREE_FIELD_TOL_DB`. Only the stage-2 hierarchy is kept.
 
 Per scene (:meth:`AcousticModel.evaluate`): voxelise the crowns, overwrite only the rows of A that
 touch vegetation (the CSR pattern is fixed; the rows of the previous scene are restored first), and
 solve with preconditioned conjugate gradients for the correction δ = Ē_with − Ē_free,
-A·δ = q − A·Ē_free (a warm start from the free field, stopped at ``rtol`` times that initial
-residual); the preconditioner is one V-cycle of
-the free-field hierarchy whose finest level is the vegetated matrix itself (its smoother sees the
-new rows, the coarse levels are those of the free field). An :class:`AcousticModel` keeps this
-working state: do not share one between threads.
+A·δ = q − A·Ē_free, from δ = 0 (the free field as initial guess; never the previous scene's
+solution, so the metrics do not depend on the order of evaluation). The preconditioner is one
+float32 V-cycle of the stage-2 hierarchy whose finest level is the vegetated matrix itself (its
+smoother sees the new rows, the coarse levels are those of the free field).
+
+Stop after iteration k when both
+
+    ‖r_k‖₂ ≤ ``rtol``·‖r_0‖₂   and   max_r 10·|log10(E_r^(k) / E_r^(k−1))| ≤ τ = ``receiver_tol_db``,
+
+r_k = q − A·Ē_free − A·δ_k the residual [J/m³], E_r^(k) = Ē_free(r) + δ_k(r) [J·s/m³] the level at
+receiver r, E_r^(0) = Ē_free(r) (a receiver with E_r ≤ 0 has not converged). The residual norm is
+dominated by the voxels near the source, where Ē is largest; the second test controls what the
+metric uses, ΔL at every receiver, wherever its Ē lies. With τ = 0.05 dB the receiver values were
+within 0.03 dB of a 10⁻¹⁰ solve on 15 layout styles on both benchmark sites (error after the stop
+≈ 0.3·τ typically, ≤ 0.6·τ observed). An :class:`AcousticModel` keeps working state: do not share
+one between threads.
 """
 
 from __future__ import annotations
@@ -47,8 +63,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pyamg
+import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 import shapely
 
 from greenscapes.errors import InputError
@@ -58,12 +74,17 @@ from greenscapes.sim.acoustic_grid import (
     Crowns,
     VoxelGrid,
     fill_rows,
+    stencil_form,
+    stencil_gauss_seidel,
     stencil_matrix,
     touched_rows,
+    update_stencil_form,
     vegetation_fields,
 )
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from greenscapes.scene import Scene
     from greenscapes.site.raster import Masks
     from greenscapes.site.site import Site
@@ -79,6 +100,13 @@ OTHER_RANK = 7
 DEFAULT_CONFIG = AcousticConfig()
 #: Relative residual ‖q − A·Ē_free‖/‖q‖ of the free-field solve.
 FREE_FIELD_RTOL = 1e-10
+#: Receiver tolerance τ [dB] of the free-field solve (both stages; module docstring): 10⁻⁴ dB, so the
+#: reference Ē_free(r) of ΔL is exact to far below the per-scene tolerance.
+FREE_FIELD_TOL_DB = 1e-4
+#: Coarsest size of the smoothed-aggregation hierarchy (solved by a dense Cholesky factor).
+MAX_COARSE = 500
+#: Seed of numpy's global RNG during the pyamg set-up (its spectral-radius estimates draw from it).
+AMG_SEED = 0
 
 
 @dataclass(frozen=True)
@@ -204,6 +232,86 @@ def _receivers_xy(
     return xy[chosen]
 
 
+class _VCycle:
+    """One V-cycle of a smoothed-aggregation hierarchy, x₀ = 0, in float32: the preconditioner z = M·r.
+
+    One symmetric Gauss–Seidel sweep (forward then backward) before and after the coarse-grid
+    correction on every level, a dense Cholesky solve on the coarsest, R = Pᵀ: M is symmetric
+    positive definite. float32 halves the memory traffic of the sweeps (the cost of a cycle);
+    conjugate gradients stay in float64, so the precision of M only affects the rate (Ē down to
+    10⁻²⁶ of the source voxel's stays far above the float32 underflow, 10⁻³⁸). The finest operator
+    is a float32 copy of the working matrix: :meth:`update_rows` after every change of its rows.
+
+    Parameters
+    ----------
+    hierarchy
+        A pyamg multilevel solver (its levels' A, P, R).
+    finest
+        The float64 CSR working matrix of the finest level (same pattern as ``hierarchy``'s).
+    """
+
+    def __init__(
+        self, hierarchy: pyamg.MultilevelSolver, finest: sp.csr_matrix, shape: tuple[int, int, int]
+    ) -> None:
+        f32 = np.float32
+        self._finest, self._shape = finest, shape
+        self._inv_diag, self._face = stencil_form(finest, shape)
+        self._fine32 = finest.astype(f32)
+        levels = hierarchy.levels
+        self._levels = [
+            (self._fine32 if i == 0 else sp.csr_matrix(lv.A, dtype=f32), sp.csr_matrix(lv.P, dtype=f32),
+             sp.csr_matrix(lv.R, dtype=f32))
+            for i, lv in enumerate(levels[:-1])
+        ]  # fmt: skip
+        coarse = finest if len(levels) == 1 else levels[-1].A
+        self._coarse = sla.cho_factor(sp.csr_matrix(coarse).toarray())
+
+    def update_rows(self, rows: np.ndarray) -> None:
+        """Copy the rows ``rows`` of the working matrix into the float32 finest level."""
+        indptr = self._finest.indptr
+        start, count = indptr[rows], np.diff(indptr)[rows]
+        pos = np.repeat(start - np.cumsum(count) + count, count) + np.arange(int(count.sum()))
+        self._fine32.data[pos] = self._finest.data[pos]
+        update_stencil_form(self._finest, self._shape, rows, self._inv_diag, self._face)
+
+    def _smooth(self, level: int, a: sp.csr_matrix, x: np.ndarray, b: np.ndarray) -> None:
+        """One symmetric Gauss–Seidel sweep (the finest level in stencil form: no index look-ups)."""
+        if level == 0:
+            stencil_gauss_seidel(x, b, self._inv_diag, self._face, self._shape)
+            return
+        n = len(b)
+        for start, stop, step in ((0, n, 1), (n - 1, -1, -1)):
+            pyamg.amg_core.gauss_seidel(a.indptr, a.indices, a.data, x, b, start, stop, step)
+
+    def _cycle(self, level: int, b: np.ndarray) -> np.ndarray:
+        if level == len(self._levels):
+            return sla.cho_solve(self._coarse, b.astype(np.float64)).astype(np.float32)
+        a, p, r = self._levels[level]
+        x = np.zeros_like(b)
+        self._smooth(level, a, x, b)
+        x += p @ self._cycle(level + 1, r @ (b - a @ x))
+        self._smooth(level, a, x, b)
+        return x
+
+    def __call__(self, residual: np.ndarray) -> np.ndarray:
+        return self._cycle(0, residual.astype(np.float32)).astype(np.float64)
+
+
+def _smoothed_aggregation(matrix: sp.csr_matrix, candidate: np.ndarray | None) -> pyamg.MultilevelSolver:
+    """pyamg's symmetric smoothed aggregation of ``matrix`` with near-null-space ``candidate`` (None:
+    constants), numpy's global RNG seeded with :data:`AMG_SEED` for the set-up only (and restored), so
+    that the same site gives the same hierarchy."""
+    state = np.random.get_state()  # noqa: NPY002
+    np.random.seed(AMG_SEED)  # noqa: NPY002 - the state pyamg draws from
+    try:
+        b = None if candidate is None else candidate.reshape(-1, 1)
+        return pyamg.smoothed_aggregation_solver(
+            matrix, B=b, symmetry="symmetric", max_coarse=MAX_COARSE, coarse_solver="cholesky"
+        )
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
+
+
 class AcousticModel:
     """Everything of the acoustic model that depends on the site only; :meth:`evaluate` per scene.
 
@@ -297,29 +405,28 @@ class AcousticModel:
         nz = grid.shape[0]
         kz = float(np.clip(config.receiver_height_m / grid.voxel_m - 0.5, 0.0, nz - 1))
         self._ear_k, self._ear_t = min(int(kz), max(nz - 2, 0)), kz - min(int(kz), max(nz - 2, 0))
+        self._vcycle: _VCycle | None = None
+        inv_diag = 1.0 / self.matrix_free.diagonal()
+        self._precond: Callable[[np.ndarray], np.ndarray] = lambda r: r * inv_diag
+        no_receivers = np.zeros(len(receivers_m))
         if config.preconditioner == "amg":
-            # pyamg starts its spectral-radius estimates from np.random.rand: seed the global state for
-            # the set-up only (and restore it), so that the same site gives the same hierarchy
-            state = np.random.get_state()  # noqa: NPY002
-            np.random.seed(0)  # noqa: NPY002 - the state pyamg draws from
-            try:
-                self._amg = pyamg.smoothed_aggregation_solver(
-                    self.matrix_free, symmetry="symmetric", max_coarse=500
-                )
-            finally:
-                np.random.set_state(state)  # noqa: NPY002
-            for level in self._amg.levels[1:]:
-                level.A = level.A.tocsr()  # pyamg's BSR with 1×1 blocks relaxes ~3× slower than CSR
-            for level in self._amg.levels[:-1]:
-                level.P, level.R = level.P.tocsr(), level.R.tocsr()
-            self._amg.levels[0].A = self._matrix  # the finest level follows the in-place updates
-            self._precond = self._amg.aspreconditioner(cycle="V")
+            # stage 1: constants as near-null space, the residual stop only
+            self._precond = _VCycle(_smoothed_aggregation(self.matrix_free, None), self._matrix, grid.shape)
+            self.free = self._pcg(self.rhs, no_receivers, FREE_FIELD_RTOL, math.inf)[0]
+            # stage 2 (kept for the scenes): Ē_free as near-null space, then polish Ē_free with it
+            self._vcycle = _VCycle(
+                _smoothed_aggregation(self.matrix_free, self.free), self._matrix, grid.shape
+            )
+            self._precond = self._vcycle
+            polish = self._pcg(self.rhs - self.matrix_free @ self.free, self.at_receivers(self.free),
+                               FREE_FIELD_RTOL, FREE_FIELD_TOL_DB)[0]  # fmt: skip
+            self.free = self.free + polish
         else:
-            inv_diag = 1.0 / self.matrix_free.diagonal()
-            self._precond = spla.LinearOperator((size, size), matvec=lambda r: r * inv_diag, dtype=float)
-        self.free, _ = self._cg(self.matrix_free, self.rhs, self._precond, FREE_FIELD_RTOL)
+            self.free = self._pcg(self.rhs, no_receivers, FREE_FIELD_RTOL, FREE_FIELD_TOL_DB)[0]
         self._free_recv = self.at_receivers(self.free)
+        self._free_residual = self.rhs - self.matrix_free @ self.free
         self._last_cells = np.zeros(0, dtype=np.int64)
+        self._touched = np.zeros(0, dtype=np.int64)
         self._density = np.zeros(0)
 
     @property
@@ -337,19 +444,40 @@ class AcousticModel:
         k, t = self._ear_k, self._ear_t
         return f[k] if t == 0.0 else (1.0 - t) * f[k] + t * f[min(k + 1, self.grid.shape[0] - 1)]
 
-    def _cg(
-        self, matrix: sp.csr_matrix, rhs: np.ndarray, precond: spla.LinearOperator, rtol: float
-    ) -> tuple[np.ndarray, int]:
-        count = [0]
+    def _pcg(self, rhs: np.ndarray, base: np.ndarray, rtol: float, tol_db: float) -> tuple[np.ndarray, int]:
+        """Preconditioned conjugate gradients for A·x = ``rhs`` (A the working matrix) from x = 0.
 
-        def tick(_: np.ndarray) -> None:
-            count[0] += 1
-
-        x, info = spla.cg(matrix, rhs, rtol=rtol, atol=0.0, maxiter=self.config.max_iterations,
-                          M=precond, callback=tick)  # fmt: skip
-        if info != 0:
-            raise RuntimeError(f"acoustics: conjugate gradients did not converge in {info} iterations")
-        return x, count[0]
+        Stops after iteration k when ‖r_k‖ ≤ ``rtol``·‖rhs‖ and the receiver values E_r = ``base``_r
+        + x_k(r) all changed by at most ``tol_db`` [dB] over the iteration (module docstring; a
+        receiver with E_r ≤ 0 at k or k − 1 counts as unconverged). Returns x and k.
+        """
+        x = np.zeros_like(rhs)
+        r = rhs.copy()
+        stop = rtol * float(np.linalg.norm(r))
+        if stop == 0.0:
+            return x, 0
+        level = base.copy()
+        p = np.zeros_like(rhs)
+        rho_prev = 1.0
+        for k in range(1, self.config.max_iterations + 1):
+            z = self._precond(r)
+            rho = float(r @ z)
+            p *= rho / rho_prev
+            p += z
+            q = self._matrix @ p
+            alpha = rho / float(p @ q)
+            x += alpha * p
+            r -= alpha * q
+            rho_prev = rho
+            previous, level = level, base + self.at_receivers(x)
+            if np.linalg.norm(r) <= stop:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    step = DB_PER_NEPER * np.abs(np.log(level / previous))
+                if np.all((level > 0) & (previous > 0) & (step <= tol_db)):
+                    return x, k
+        raise RuntimeError(
+            f"acoustics: conjugate gradients did not converge in {self.config.max_iterations} iterations"
+        )
 
     def set_vegetation(self, crowns: Crowns) -> np.ndarray:
         """Voxelise crowns and load them into the working operator; returns their voxels."""
@@ -364,17 +492,32 @@ class AcousticModel:
         ((m, 3) D [m²/s], (m,) λ [1/s], (m,) collision density [1/m], from :func:`vegetation_fields`)."""
         prev = self._last_cells
         self._diff[prev], self._decay[prev] = self._diff_free[prev], self._decay_free[prev]
-        fill_rows(self._matrix, touched_rows(prev, self.grid), self._diff, self._decay, self.grid)
+        restored = touched_rows(prev, self.grid)
+        fill_rows(self._matrix, restored, self._diff, self._decay, self.grid)
         self._diff[cells], self._decay[cells] = diff, decay
-        fill_rows(self._matrix, touched_rows(cells, self.grid), self._diff, self._decay, self.grid)
-        self._last_cells, self._density = cells, density
+        touched = touched_rows(cells, self.grid)
+        fill_rows(self._matrix, touched, self._diff, self._decay, self.grid)
+        if self._vcycle is not None:
+            self._vcycle.update_rows(np.concatenate([restored, touched]))
+        self._last_cells, self._density, self._touched = cells, density, touched
 
-    def solve_loaded(self) -> tuple[np.ndarray, int]:
-        """Ē of the loaded vegetation: (size,) field and CG iterations (0 and Ē_free without any)."""
+    def solve_loaded(self, rtol: float | None = None, tol_db: float | None = None) -> tuple[np.ndarray, int]:
+        """Ē of the loaded vegetation: (size,) field and CG iterations (0 and Ē_free without any).
+
+        ``rtol``, ``tol_db``: the stop (module docstring), default ``config.rtol`` and
+        ``config.receiver_tol_db`` (smaller values: a reference solve).
+        """
         if len(self._last_cells) == 0:
             return self.free, 0
-        correction, iterations = self._cg(
-            self._matrix, self.rhs - self._matrix @ self.free, self._precond, self.config.rtol
+        # q − A·Ē_free differs from the free-field residual only in the rows touched by vegetation
+        rhs = self._free_residual.copy()
+        rows = self._touched
+        rhs[rows] = self.rhs[rows] - self._matrix[rows] @ self.free
+        correction, iterations = self._pcg(
+            rhs,
+            self._free_recv,
+            self.config.rtol if rtol is None else rtol,
+            self.config.receiver_tol_db if tol_db is None else tol_db,
         )
         return self.free + correction, iterations
 

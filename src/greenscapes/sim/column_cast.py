@@ -45,7 +45,9 @@ from greenscapes.sim.ray_primitives import (
     WALLS,
     better,
     crown_entry,
+    dda_start,
     roof_hit,
+    slab,
     trunk_entry,
     wall_hit,
 )
@@ -155,23 +157,10 @@ def _column_kernel(
         hx, hy = dirs[0, col, 0] / h_len[0], dirs[0, col, 1] / h_len[0]
         open_lo, open_hi = 0, rows - 1
         # clip the half-line to the grid's xy box
-        s_in, s_out = 0.0, np.inf
-        for ok, hk, lo, hi in ((ox, hx, gx0, gx1), (oy, hy, gy0, gy1)):
-            if hk == 0.0:
-                if ok < lo or ok > hi:
-                    s_out = -1.0
-            else:
-                ta, tb = (lo - ok) / hk, (hi - ok) / hk
-                s_in, s_out = max(s_in, min(ta, tb)), min(s_out, max(ta, tb))
+        s_in, s_out = slab(ox, hx, gx0, gx1, 0.0, np.inf)
+        s_in, s_out = slab(oy, hy, gy0, gy1, s_in, s_out)
         if s_in <= s_out:
-            ix = min(max(int(np.floor((ox + s_in * hx - gx0) / cell)), 0), nx - 1)
-            iy = min(max(int(np.floor((oy + s_in * hy - gy0) / cell)), 0), ny - 1)
-            sx, sy = (1 if hx > 0.0 else -1), (1 if hy > 0.0 else -1)
-            tx = ty = dtx = dty = np.inf
-            if hx != 0.0:
-                tx, dtx = (gx0 + (ix + (sx > 0)) * cell - ox) / hx, cell / abs(hx)
-            if hy != 0.0:
-                ty, dty = (gy0 + (iy + (sy > 0)) * cell - oy) / hy, cell / abs(hy)
+            ix, iy, sx, sy, tx, ty, dtx, dty = dda_start(ox, oy, hx, hy, s_in, gx0, gy0, cell, nx, ny)
             s_enter = s_in
             while True:
                 c = iy * nx + ix
@@ -206,17 +195,8 @@ def _column_kernel(
                             s0, s1 = min(sa, sb), max(sa, sb)
                             k0, k1 = -oz, wall_h[i] - oz
                         else:  # ROOFS
-                            s0, s1 = 0.0, np.inf
-                            for ok, hk, lo, hi in (
-                                (ox, hx, b_bbox[i, 0], b_bbox[i, 2]),
-                                (oy, hy, b_bbox[i, 1], b_bbox[i, 3]),
-                            ):
-                                if hk == 0.0:
-                                    if ok < lo or ok > hi:
-                                        s1 = -1.0
-                                else:
-                                    ta, tb = (lo - ok) / hk, (hi - ok) / hk
-                                    s0, s1 = max(s0, min(ta, tb)), min(s1, max(ta, tb))
+                            s0, s1 = slab(ox, hx, b_bbox[i, 0], b_bbox[i, 2], 0.0, np.inf)
+                            s0, s1 = slab(oy, hy, b_bbox[i, 1], b_bbox[i, 3], s0, s1)
                             if s0 > s1:
                                 continue
                             k0 = k1 = b_height[i] - oz

@@ -120,6 +120,35 @@ def roof_hit(ray: Ray, height: float, bbox: np.ndarray, j: int, walls: np.ndarra
 
 
 @njit(cache=True, fastmath=False)
+def slab(ok: float, dk: float, lo: float, hi: float, t_in: float, t_out: float) -> tuple[float, float]:
+    """The part of the ray interval [t_in, t_out] in which o_k + t·d_k lies in [lo, hi] (empty:
+    t_in > t_out; a ray parallel to the slab keeps or loses all of it)."""
+    if dk == 0.0:
+        return (t_in, t_out) if lo <= ok <= hi else (t_in, -1.0)
+    ta, tb = (lo - ok) / dk, (hi - ok) / dk
+    return max(t_in, min(ta, tb)), min(t_out, max(ta, tb))
+
+
+@njit(cache=True, fastmath=False)
+def dda_start(
+    ox: float, oy: float, dx: float, dy: float, t_in: float, gx0: float, gy0: float, cell: float, nx: int,
+    ny: int,
+) -> tuple[int, int, int, int, float, float, float, float]:  # fmt: skip
+    """The first cell (ix, iy) of a 2-D grid traversal (Amanatides–Woo) entered at distance t_in, the
+    steps (sx, sy) = ±1, the distances (tx, ty) of the next x and y cell boundaries and (dtx, dty)
+    between boundaries (∞ along an axis the ray does not move on)."""
+    ix = min(max(int(np.floor((ox + t_in * dx - gx0) / cell)), 0), nx - 1)
+    iy = min(max(int(np.floor((oy + t_in * dy - gy0) / cell)), 0), ny - 1)
+    sx, sy = (1 if dx > 0.0 else -1), (1 if dy > 0.0 else -1)
+    tx = ty = dtx = dty = np.inf
+    if dx != 0.0:
+        tx, dtx = (gx0 + (ix + (sx > 0)) * cell - ox) / dx, cell / abs(dx)
+    if dy != 0.0:
+        ty, dty = (gy0 + (iy + (sy > 0)) * cell - oy) / dy, cell / abs(dy)
+    return ix, iy, sx, sy, tx, ty, dtx, dty
+
+
+@njit(cache=True, fastmath=False)
 def better(t: float, c: int, i: int, bt: float, bc: int, bi: int) -> bool:
     """Whether hit (t, class, instance) precedes (bt, bc, bi) in the lexicographic order."""
     return t < bt or (t == bt and (c < bc or (c == bc and i < bi)))

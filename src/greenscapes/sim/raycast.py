@@ -52,7 +52,9 @@ from greenscapes.sim.ray_primitives import (
     WALLS,
     better,
     crown_entry,
+    dda_start,
     roof_hit,
+    slab,
     trunk_entry,
     wall_hit,
 )
@@ -327,14 +329,9 @@ def _cast_kernel(
         if dz < 0.0:
             bt, bc = -oz / dz, GROUND
         # clip the ray to the box [gx0, gx1] × [gy0, gy1] × [0, z_top]
-        t_in, t_out = 0.0, bt
-        for ok, dk, lo, hi in ((ox, dx, gx0, gx1), (oy, dy, gy0, gy1), (oz, dz, 0.0, z_top)):
-            if dk == 0.0:
-                if ok < lo or ok > hi:
-                    t_out = -1.0
-            else:
-                ta, tb = (lo - ok) / dk, (hi - ok) / dk
-                t_in, t_out = max(t_in, min(ta, tb)), min(t_out, max(ta, tb))
+        t_in, t_out = slab(ox, dx, gx0, gx1, 0.0, bt)
+        t_in, t_out = slab(oy, dy, gy0, gy1, t_in, t_out)
+        t_in, t_out = slab(oz, dz, 0.0, z_top, t_in, t_out)
         h = np.sqrt(dx * dx + dy * dy) if ray_sector.shape[0] > 0 and dz > 0.0 else 0.0
         if h > 0.0:
             # the cells an up-going ray of slope dz/h can still hit lie within reach_m[k − 1]
@@ -351,14 +348,7 @@ def _cast_kernel(
         prod, ct, ci = 1.0, np.inf, -1
         if t_in <= t_out:
             # 2-D DDA: cell (ix, iy), distances tx, ty of the next x / y boundaries, dtx, dty between them
-            ix = min(max(int(np.floor((ox + t_in * dx - gx0) / cell)), 0), nx - 1)
-            iy = min(max(int(np.floor((oy + t_in * dy - gy0) / cell)), 0), ny - 1)
-            sx, sy = (1 if dx > 0.0 else -1), (1 if dy > 0.0 else -1)
-            tx = ty = dtx = dty = np.inf
-            if dx != 0.0:
-                tx, dtx = (gx0 + (ix + (sx > 0)) * cell - ox) / dx, cell / abs(dx)
-            if dy != 0.0:
-                ty, dty = (gy0 + (iy + (sy > 0)) * cell - oy) / dy, cell / abs(dy)
+            ix, iy, sx, sy, tx, ty, dtx, dty = dda_start(ox, oy, dx, dy, t_in, gx0, gy0, cell, nx, ny)
             t_enter = t_in
             while True:
                 c = iy * nx + ix
