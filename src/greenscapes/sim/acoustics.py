@@ -450,6 +450,9 @@ class AcousticModel:
         Stops after iteration k when ‖r_k‖ ≤ ``rtol``·‖rhs‖ and the receiver values E_r = ``base``_r
         + x_k(r) all changed by at most ``tol_db`` [dB] over the iteration (module docstring; a
         receiver with E_r ≤ 0 at k or k − 1 counts as unconverged). Returns x and k.
+
+        Written out (the textbook PCG recurrence) because ``scipy.sparse.linalg.cg`` can only stop on
+        the residual, and pyamg's preconditioner wrapper spends two extra matrix products per call.
         """
         x = np.zeros_like(rhs)
         r = rhs.copy()
