@@ -83,9 +83,9 @@ def column_slopes(directions: np.ndarray) -> np.ndarray:
 
 @njit(cache=True, fastmath=False)
 def _slope_range(s0: float, s1: float, k0: float, k1: float) -> tuple[float, float]:
-    """Slopes m of the rays from the eye that meet the box s ∈ [s0, s1], z − o_z ∈ [k0, k1]
-    (0 ≤ s0 ≤ s1): [min(k0/s0, k0/s1), max(k1/s0, k1/s1)], k/0 = ±∞ by the sign of k (0 ↦ ∓∞ too:
-    a box reaching the eye's vertical is met by every slope)."""
+    """Slopes m of the rays from the eye that can meet the box s ∈ [s0, s1], z − o_z ∈ [k0, k1]
+    (0 ≤ s0 ≤ s1): [min(k0/s0, k0/s1), max(k1/s0, k1/s1)]. When the box reaches the eye's vertical
+    (s0 = 0), k0 ≤ 0 leaves the range open below (−∞) and k1 ≥ 0 open above (+∞)."""
     lo = k0 / s1 if s1 > 0.0 else -np.inf
     hi = k1 / s1 if s1 > 0.0 else np.inf
     if s0 > 0.0:

@@ -435,8 +435,9 @@ def cast_rays(
     docstring).
 
     ``first_hit=True`` stops each ray at its first hit, crowns included: class and instance are the
-    same, and the transmittance, which needs every crown along the ray, is NaN (for views that only
-    need the segmentation, such as the eye-level skyline).
+    same, and the transmittance, which needs every crown along the ray, is NaN (for segmentation-only
+    views of any camera; the level eye-level camera is cast faster, with the same result, by
+    :func:`~greenscapes.sim.column_cast.cast_columns`).
 
     For rays from one origin, ``reach`` (:func:`reach_table` of that origin) and ``sectors``
     (:func:`ray_sectors` of the directions) cut each up-going ray where nothing more can be hit;
