@@ -51,6 +51,8 @@ def test_seventeen_templates_and_the_annotation_template() -> None:
         ("a dense Miyawaki pocket forest", "woodland"),
         ("shade for the paths in heat waves", "shade_paths"),
         ("tree-lined avenues", "allee"),
+        ("post-modernist", "post_modernist"),  # not "modernist": the longer phrase wins
+        ("a post modern collage", "post_modernist"),
     ],
 )
 def test_prompts_resolve_to_the_style_they_name(prompt: str, name: str) -> None:
@@ -87,6 +89,16 @@ def test_every_style_plants_on_grass_only(
     assert not (changed & ~loaded.masks.editable).any()  # painted on grass only
     canopy = {PALETTE_RGB[c] for c in PLANT_CLASSES}
     assert {tuple(px) for px in proposal.image[changed].reshape(-1, 3)} <= canopy
+
+
+def test_every_planting_layer_places_plants(site: tuple[LoadedSite, SiteContext, np.ndarray]) -> None:
+    """Each layer that plants (all but the open-lawn reservations) places something on the demo
+    park; a layer parameter read with another meaning (the arcs' radius as crown radii) left one
+    empty."""
+    _, ctx, base = site
+    for name in STYLE_ORDER:
+        counts = propose(ctx, base, load_styles()[name], seed=3).layer_counts
+        assert all(n > 0 for kind, n in counts if kind != "open_lawn"), (name, counts)
 
 
 def test_same_seed_same_proposal(site: tuple[LoadedSite, SiteContext, np.ndarray]) -> None:

@@ -534,7 +534,7 @@ def arcs(env: Env, p: Params) -> Candidates:
     """Arcs of trees (post-modern collage): parts of circles through the lawns."""
     parts = []
     for centre in env.ctx.sample_planting(env.rng, int(p.get("count", 3))):
-        rad = float(env.rng.uniform(*p["radius_m"]))
+        rad = float(env.rng.uniform(*p["arc_radius_m"]))
         start = env.rng.random() * 2 * np.pi
         span = math.radians(float(p.get("span_deg", 150.0)))
         k = max(3, int(rad * span / float(p["spacing_m"])))

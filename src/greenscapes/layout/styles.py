@@ -6,12 +6,13 @@ sizes per class, an optional symmetry, and the ordered planting ``layers`` (each
 ``kind`` from :mod:`greenscapes.layout.primitives` with its numbers and a rationale).
 ``templates/annotation.toml`` holds the instructions a VLM gets for returning boxes.
 
-Prompt → style (deterministic): the prompt is lower-cased and split into words; a style scores
-3 for each synonym phrase found and w for each keyword that begins a word; the highest score
-wins, ties going to the earlier style in :data:`STYLE_ORDER`; a prompt that names no style falls
-back to ``semi_random`` (reported as unmatched). Explicit parameters override the template: a
-density factor multiplies every layer's ``density_per_ha`` and ``count``; a spacing replaces the
-``spacing_m`` of every tree layer; a class mix replaces every layer's ``mix``.
+Prompt → style (deterministic): the prompt is lower-cased and split into words (hyphens split); a
+style scores 3 for each synonym phrase found, unless it lies inside a longer phrase found ("modernist"
+in "post modernist"), and w for each keyword that begins a word outside the phrases found for other
+styles; the highest score wins, ties going to the earlier style in :data:`STYLE_ORDER`; a prompt
+that names no style falls back to ``semi_random`` (reported as unmatched). Explicit parameters
+override the template: a density factor multiplies every layer's ``density_per_ha`` and ``count``;
+a spacing replaces the ``spacing_m`` of every tree layer; a class mix replaces every layer's ``mix``.
 """
 
 from __future__ import annotations
@@ -155,11 +156,27 @@ def _words(text: str) -> list[str]:
 def score_styles(prompt: str) -> dict[str, float]:
     """The score of every style for a prompt (see the module docstring)."""
     words = _words(prompt)
-    joined = " " + " ".join(words) + " "
+    styles = load_styles()
+    # every occurrence of every synonym phrase: (word span, style)
+    found = []
+    for name, style in styles.items():
+        for syn in style.synonyms:
+            phrase = _words(syn)
+            for i in range(len(words) - len(phrase) + 1):
+                if words[i : i + len(phrase)] == phrase:
+                    found.append((range(i, i + len(phrase)), name))
+    # a phrase inside a longer matched phrase ("modernist" in "post modernist") does not count
+    kept = [
+        (span, name)
+        for span, name in found
+        if not any(len(o) > len(span) and o.start <= span.start and span.stop <= o.stop for o, _ in found)
+    ]
     scores = {}
-    for name, style in load_styles().items():
-        score = sum(_SYNONYM_SCORE for syn in style.synonyms if f" {' '.join(_words(syn))} " in joined)
-        score += sum(w for kw, w in style.keywords.items() if any(word.startswith(kw) for word in words))
+    for name, style in styles.items():
+        # nor do the words of another style's phrase for this style's keywords
+        free = [w for i, w in enumerate(words) if not any(i in span for span, n in kept if n != name)]
+        score = _SYNONYM_SCORE * sum(n == name for _, n in kept)
+        score += sum(w for kw, w in style.keywords.items() if any(word.startswith(kw) for word in free))
         scores[name] = score
     return scores
 
