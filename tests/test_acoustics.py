@@ -96,7 +96,9 @@ def test_steady_solution_equals_the_time_integrated_transient(tmp_path: Path) ->
     run = model.transient(crowns, until=1e-7, sample_every=10)
     np.testing.assert_allclose(model.at_receivers(run.integral), model.at_receivers(steady), rtol=0.01)
     np.testing.assert_allclose(run.integral, steady, rtol=0.01, atol=1e-3 * steady.max())
-    assert run.dt_s <= 2.0 / (12 * model.config.air_diffusion_m2_s / H**2)
+    # the CFL step keeps forward Euler stable: no negative or growing energy at the receivers
+    assert np.isfinite(run.receivers).all() and (run.receivers >= 0).all()
+    assert (run.receivers[-1] < 1e-3 * run.receivers.max(axis=0)).all()
     transient_picture(run, tmp_path / "transient.png")
     assert (tmp_path / "transient.png").stat().st_size > 0
 

@@ -9,7 +9,13 @@ from greenscapes.config import SiteConfig
 from greenscapes.evaluate import METRIC_KEYS, Evaluator
 from greenscapes.pipeline import load_site, style_scene
 from greenscapes.scene import Scene, StaticScene
+from greenscapes.sim.acoustics import AcousticModel
 from greenscapes.sim.biomass import biomass_kg
+from greenscapes.sim.raycast import RayGeometry
+from greenscapes.sim.shade import ShadeModel
+from greenscapes.sim.sky import sky_view_factor
+from greenscapes.sim.sun import SunConfig, site_sun_path
+from greenscapes.sim.views import render_all
 
 
 @pytest.fixture(scope="module")
@@ -23,14 +29,19 @@ def evaluator(scene: Scene) -> Evaluator:
 
 
 def test_all_terms_in_one_call(evaluator: Evaluator, scene: Scene) -> None:
+    """Each term equals the stage model built on its own from the site (not the Evaluator's)."""
     m = evaluator.evaluate(scene)
     assert tuple(m.values) == METRIC_KEYS
-    assert m.values["path_shade"] == evaluator.shade_model.evaluate(scene).path_shade
+    site, masks = scene.static.site, scene.static.masks
+    shade = ShadeModel(site, masks, site_sun_path(site, SunConfig())).evaluate(scene)
+    assert m.values["path_shade"] == shade.path_shade and m.values["shaded_fraction"] == shade.shaded_fraction
     assert m.values["biomass_kg"] == pytest.approx(biomass_kg(scene).sum())
-    np.testing.assert_array_equal(
-        m.acoustic.attenuation_db, evaluator.acoustic_model.evaluate(scene).attenuation_db
-    )
-    assert m.values["svf"] == pytest.approx(np.mean([v["svf"] for v in m.per_view]))
+    acoustic = AcousticModel(site, masks).evaluate(scene)
+    np.testing.assert_array_equal(m.acoustic.attenuation_db, acoustic.attenuation_db)
+    geom = RayGeometry.from_scene(scene)
+    vp = scene.static.viewpoints
+    svf = [sky_view_factor(b["fisheye_transmittance"], "orthographic") for b in render_all(geom, vp)]
+    assert m.values["svf"] == pytest.approx(np.mean(svf))
     assert len(m.per_view) == len(scene.static.viewpoints) == len(m.buffers)
     assert set(m.timings_s) == {"geometry", "views", "shade", "acoustics", "biomass"}
     record = m.to_json()

@@ -11,6 +11,7 @@ from PIL import Image
 
 from greenscapes.cli import main
 from greenscapes.layout.extract import extract_instances
+from greenscapes.plants.species import PLANT_CLASSES
 
 OUTPUTS = {
     "proposal.png",
@@ -106,7 +107,11 @@ def test_boxes_input(formal: Path, tmp_path: Path) -> None:
     out = tmp_path / "boxes"
     assert main(["propose", "--boxes", str(path), "--out", str(out), "-q"]) == 0
     record = json.loads((out / "proposal.json").read_text())
-    assert sum(record["counts"].values()) + record["dropped_off_grass"] == len(boxes)
+    # every box is a crown of the engine's image, all on grass: the counts are the extracted ones
+    assert record["dropped_off_grass"] == 0
+    assert record["counts"] == dict(
+        zip(PLANT_CLASSES, np.bincount(found.cls, minlength=3).tolist(), strict=True)
+    )
 
 
 @pytest.mark.parametrize(

@@ -137,9 +137,8 @@ def _script_good(server: VlmServer, rec: Recorded) -> None:
     )
 
 
-def _assert_key_nowhere(out: Path, captured: pytest.CaptureFixture[str]) -> None:
-    streams = captured.readouterr()
-    assert KEY not in streams.out and KEY not in streams.err
+def _assert_key_nowhere(out: Path, out_text: str, err_text: str) -> None:
+    assert KEY not in out_text and KEY not in err_text
     for name, data in _files(out).items():
         assert KEY.encode() not in data, name
 
@@ -165,7 +164,9 @@ def test_gemini_through_the_cli(
     assert proposal["edit"]["prompt"] == rec.inputs.style.prompt and proposal["instances_from"] == "boxes"
     record = json.loads((out / "proposal.json").read_text())
     assert record["source"] == "gemini:style:picturesque" and record["viewpoints_from"] == "vlm"
-    _assert_key_nowhere(out, capsys)
+    streams = capsys.readouterr()
+    assert "wrote" in streams.out
+    _assert_key_nowhere(out, streams.out, streams.err)
 
 
 def test_gemini_fallback_through_the_cli(
@@ -181,10 +182,11 @@ def test_gemini_fallback_through_the_cli(
     out = tmp_path / "f"
     args = ["propose", "--prompt", PROMPT, "--backend", "gemini", "--vlm-config", str(config)]
     assert main([*args, "--proposals", "2", "--out", str(out), "-q"]) == 0
-    err = capsys.readouterr().err
+    streams = capsys.readouterr()
+    err = streams.err
     assert err.count("\n") == 2 and err.count("gemini") == 2 and "HTTP 503" in err
     manifest = json.loads((out / "manifest.json").read_text())
     assert [p["backend"] for p in manifest["proposals"]] == ["offline", "offline"]
     assert all("HTTP 503" in p["fallback_reason"] for p in manifest["proposals"])
     assert (out / "proposal_2" / "proposal.json").exists()
-    _assert_key_nowhere(out, capsys)
+    _assert_key_nowhere(out, streams.out, streams.err)
