@@ -21,7 +21,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from greenscapes.layout.viewpoints import Viewpoints
-from greenscapes.plants.species import PLANT_CLASSES, SpeciesLibrary
+from greenscapes.plants.species import PLANT_CLASSES, SpeciesLibrary, crown_ellipsoid
 from greenscapes.site.raster import Masks
 from greenscapes.site.site import Site
 
@@ -77,6 +77,13 @@ class Scene:
         z[:, :2] *= self.scale[:, :1]
         z[:, 2] *= self.scale[:, 1]
         return z
+
+    def crowns(self) -> tuple[np.ndarray, np.ndarray]:
+        """(n, 3) crown centres [m] and (n, 3) semi-axes (a, b, h) [m] of the current sizes
+        (:func:`~greenscapes.plants.species.crown_ellipsoid`)."""
+        z = self.z
+        cz, half = crown_ellipsoid(z[:, 2], self.static.library.crown_base_ratio[self.species])
+        return np.column_stack([self.xy_m, cz]), np.column_stack([z[:, 0], z[:, 1], half])
 
     def with_scales(self, scale: np.ndarray) -> Scene:
         """A new scene with other scale multipliers (clamped to the bounds); static part shared."""

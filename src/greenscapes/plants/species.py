@@ -118,6 +118,8 @@ class SpeciesLibrary:
         (J,) index into :data:`PLANT_CLASSES`.
     acoustic
         (J, 5) scattering descriptors [s_rand, d_n, μ_x, μ_y, μ_z] (:data:`ACOUSTIC_FIELDS`).
+    crown_base_ratio
+        (J,) ρ_j: crown base height over total height.
     """
 
     species: tuple[Species, ...]
@@ -126,6 +128,7 @@ class SpeciesLibrary:
     weight: np.ndarray = field(init=False)
     class_index: np.ndarray = field(init=False)
     acoustic: np.ndarray = field(init=False)
+    crown_base_ratio: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -134,7 +137,8 @@ class SpeciesLibrary:
         set_(self, "weight", np.array([s.prior_weight for s in self.species], dtype=float))
         set_(self, "class_index", np.array([PLANT_CLASSES.index(s.cls) for s in self.species]))
         set_(self, "acoustic", np.array([(s.s_rand, s.d_n, *s.mu) for s in self.species], dtype=float))
-        for arr in (self.mu, self.sigma, self.weight, self.class_index, self.acoustic):
+        set_(self, "crown_base_ratio", np.array([s.crown_base_ratio for s in self.species], dtype=float))
+        for arr in (self.mu, self.sigma, self.weight, self.class_index, self.acoustic, self.crown_base_ratio):
             arr.setflags(write=False)
 
     def __len__(self) -> int:
@@ -160,6 +164,19 @@ class SpeciesLibrary:
     def of_class(self, cls: str) -> np.ndarray:
         """Indices of the species of one class."""
         return np.flatnonzero(self.class_index == PLANT_CLASSES.index(cls))
+
+
+def crown_ellipsoid(
+    height_m: np.ndarray | float, crown_base_ratio: np.ndarray | float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Centre height cz and half-height h [m] of the crown ellipsoid of a plant of total height c.
+
+    h = c·(1 − ρ)/2, cz = c·ρ + h: the crown spans [c·ρ, c] (ρ the crown base ratio); its
+    horizontal semi-axes are a and b, and its volume (4/3)·π·a·b·h.
+    """
+    c, rho = np.asarray(height_m, dtype=float), np.asarray(crown_base_ratio, dtype=float)
+    half = 0.5 * c * (1.0 - rho)
+    return c * rho + half, half
 
 
 def _fold(text: str) -> str:

@@ -49,6 +49,7 @@ import scipy.sparse as sp
 from numba import njit
 
 from greenscapes.errors import ConfigError
+from greenscapes.plants.species import crown_ellipsoid
 
 if TYPE_CHECKING:
     from greenscapes.scene import Scene
@@ -301,17 +302,15 @@ class Crowns:
         """The crowns of a scene: h = c·(1 − ρ)/2, cz = c·ρ + h; ℓ_f from k_ac and the species' mean
         crown (module docstring)."""
         lib = scene.static.library
-        z = scene.z
-        rho = np.array([s.crown_base_ratio for s in lib.species])[scene.species]
-        half = z[:, 2] * (1.0 - rho) / 2.0
-        centre = np.column_stack([scene.xy_m, z[:, 2] * rho + half])
+        centre, axes = scene.crowns()
         mean = lib.mu[scene.species]
-        chord = mean_chord_m(mean[:, 0], mean[:, 1], mean[:, 2] * (1.0 - rho) / 2.0)
+        _, mean_half = crown_ellipsoid(mean[:, 2], lib.crown_base_ratio[scene.species])
+        chord = mean_chord_m(mean[:, 0], mean[:, 1], mean_half)
         desc = lib.acoustic[scene.species]
         return cls(
             centre_m=centre,
-            axes_m=np.column_stack([z[:, 0], z[:, 1], half]),
-            free_path_m=free_path_m(z[:, 5], chord),
+            axes_m=axes,
+            free_path_m=free_path_m(scene.z[:, 5], chord),
             s_rand=desc[:, 0].copy(),
             d_n=desc[:, 1].copy(),
             mu=desc[:, 2:5].copy(),

@@ -66,6 +66,7 @@ import pyamg
 import scipy.linalg as sla
 import scipy.sparse as sp
 import shapely
+from shapely.ops import nearest_points
 
 from greenscapes.errors import InputError
 from greenscapes.sim.acoustic_grid import (
@@ -194,7 +195,7 @@ def road_source_xy(site: Site) -> tuple[float, float]:
 
     top = min(rank(r.road_class) for r in roads)
     lines = shapely.union_all([r.geometry for r in roads if rank(r.road_class) == top])
-    point = shapely.ops.nearest_points(lines, site.lot)[0]
+    point = nearest_points(lines, site.lot)[0]
     return (float(point.x), float(point.y))
 
 

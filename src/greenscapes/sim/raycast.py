@@ -156,15 +156,12 @@ class RayGeometry:
         :func:`site_buildings` of the scene's site, computed when not given; ``cell_m``: see
         :meth:`from_arrays`)."""
         lib = scene.static.library
-        z = scene.z
-        rho = np.array([s.crown_base_ratio for s in lib.species])[scene.species]
         tau = np.array([s.transmissivity for s in lib.species])[scene.species]
         trunk_d = np.array([s.trunk_diameter_m for s in lib.species])[scene.species]
-        h = 0.5 * z[:, 2] * (1.0 - rho)
-        centre = np.column_stack([scene.xy_m, z[:, 2] * rho + h])
-        axes = np.column_stack([z[:, 0], z[:, 1], h])
+        centre, axes = scene.crowns()
+        trunk_top = scene.z[:, 2] * lib.crown_base_ratio[scene.species]
         rings, heights = site_buildings(scene.static.site) if buildings is None else buildings
-        return cls.from_arrays(centre, axes, tau, 0.5 * trunk_d * scene.scale[:, 0], z[:, 2] * rho, rings,
+        return cls.from_arrays(centre, axes, tau, 0.5 * trunk_d * scene.scale[:, 0], trunk_top, rings,
                                heights, cell_m)  # fmt: skip
 
     @classmethod

@@ -61,6 +61,7 @@ from rasterio.features import rasterize
 
 from greenscapes.errors import ConfigError
 from greenscapes.geo import Grid
+from greenscapes.plants.species import crown_ellipsoid
 from greenscapes.sim.shadow_propagation import (
     MAX_K_SHADE,
     crown_arrays,
@@ -216,16 +217,16 @@ def shade_under_crown(
     """Mean shade value min(s, C)/C over the ground cells under one crown (vertical sun, no buildings).
 
     The crown stands at the centre of a cell; the cells whose centres lie inside its footprint
-    ellipse are averaged. Used to calibrate b (module docstring).
+    ellipse are averaged. Used to calibrate the gain κ (module docstring).
     """
     v = config.voxel_m
     half = math.ceil(max(a_m, b_m) / v) + 1
     side = (2 * half + 1) * v
     grid = Grid.covering((-side / 2, -side / 2, side / 2, side / 2), v)
-    h = 0.5 * c_m * (1.0 - crown_base_ratio)
+    cz, h = crown_ellipsoid(c_m, crown_base_ratio)
     n_layers = max(1, math.ceil((c_m - 1e-9) / v))
     a, bbox = voxelize_crowns(
-        np.array([[0.0, 0.0, c_m * crown_base_ratio + h]]),
+        np.array([[0.0, 0.0, cz]]),
         np.array([[a_m, b_m, h]]),
         np.array([-math.log1p(-min(k_shade, MAX_K_SHADE))]),
         grid,

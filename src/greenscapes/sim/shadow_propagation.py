@@ -75,12 +75,8 @@ def crown_arrays(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
     h = c·(1 − ρ)/2, cz = c·ρ + h, μ = −ln(1 − k_shade) (k_shade clipped to [0, :data:`MAX_K_SHADE`]).
     """
-    z = scene.z
-    rho = np.array([s.crown_base_ratio for s in scene.static.library.species])[scene.species]
-    h = 0.5 * z[:, 2] * (1.0 - rho)
-    centre = np.column_stack([scene.xy_m, z[:, 2] * rho + h])
-    axes = np.column_stack([z[:, 0], z[:, 1], h])
-    return centre, axes, -np.log1p(-np.clip(z[:, 3], 0.0, MAX_K_SHADE))
+    centre, axes = scene.crowns()
+    return centre, axes, -np.log1p(-np.clip(scene.z[:, 3], 0.0, MAX_K_SHADE))
 
 
 @njit(cache=True)
