@@ -6,7 +6,7 @@ Scenes: the demo site (Vanha kirkkopuisto) with the agroecological layout (~300 
 Kaisaniemi (relation/6627217 of ../shared/data/osm/helsinki_center.osm.pbf) with the picturesque
 layout, both seed 0, plus Kaisaniemi with :data:`DENSE_N` instances placed uniformly at random on
 its planting mask (seed 0; classes and radii drawn from the picturesque layout's instances) to time
-a ~2000-instance proposal, all under the default sun (solstice, 9–17 h apparent solar time). Stages: crown
+a 2400-instance proposal, all under the default sun (solstice, 9–17 h apparent solar time). Stages: crown
 voxelisation (:meth:`ShadeModel.voxel_weights`), propagation to the path cells
 (:meth:`ShadeModel.vegetation_shadow`) and scoring (:meth:`ShadeModel.score`); the median over
 ``--repeat`` runs after a warm-up call that loads the numba cache. The site-only set-up

@@ -12,7 +12,8 @@ from greenscapes.layout.context import SiteContext, build_context
 from greenscapes.layout.extract import extract_instances
 from greenscapes.layout.instances import Instances
 from greenscapes.layout.procedural import propose
-from greenscapes.layout.styles import STYLE_ORDER, annotation_prompt, load_styles, parse_mix, resolve_style
+from greenscapes.layout.styles import STYLE_ORDER, load_styles, parse_mix, resolve_style
+from greenscapes.layout.vlm import annotation_prompts
 from greenscapes.pipeline import LoadedSite, load_site
 from greenscapes.plants.species import PLANT_CLASSES
 from greenscapes.sim.style_metrics import style_descriptors
@@ -35,7 +36,8 @@ def test_seventeen_templates_and_the_annotation_template() -> None:
     for style in styles.values():
         assert style.layers and style.summary and "{" not in style.prompt
         assert "#" in style.prompt  # palette colours filled in
-    assert "box_2d" in annotation_prompt() and "0 to 1000" in annotation_prompt()
+    boxes = annotation_prompts()["boxes"]
+    assert "box_2d" in boxes and "0 to 1000" in boxes
 
 
 @pytest.mark.parametrize(

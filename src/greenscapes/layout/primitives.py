@@ -33,7 +33,6 @@ class Candidates:
     cls: np.ndarray
     group: np.ndarray
     touch: float
-    clearance_m: float = 0.0  # extra distance kept from crowns of other groups
     reserve: tuple[tuple[float, float, float], ...] = ()
     limit: int | None = None  # accept at most this many (e.g. n solitaires from many darts)
 

@@ -142,13 +142,6 @@ def load_styles() -> dict[str, Style]:
     return {name: _style(TEMPLATE_DIR / f"{name}.toml") for name in STYLE_ORDER}
 
 
-@lru_cache(maxsize=1)
-def annotation_prompt() -> str:
-    """The instructions a VLM gets for returning boxes (``templates/annotation.toml``)."""
-    data = tomllib.loads((TEMPLATE_DIR / "annotation.toml").read_text(encoding="utf-8"))
-    return str(data["prompt"]).strip().format(**PALETTE_HEX)
-
-
 def _words(text: str) -> list[str]:
     return re.findall(r"[a-z0-9]+", text.lower().replace("é", "e").replace("-", " "))
 

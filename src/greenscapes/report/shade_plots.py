@@ -1,14 +1,12 @@
 """Path-shade picture (after Fig. 5 of the Greenscapes paper): the shade field over the site, the
 paths highlighted, the instances as crown circles coloured by biomass.
 
-Uses the non-interactive Agg backend; the figure is written to a temporary file in the target folder
-and moved into place (``os.replace``), then closed.
+Uses the non-interactive Agg backend; the figure is closed after saving (the commands write into a
+staged folder that is moved into place whole).
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -120,16 +118,5 @@ def path_shade_picture(
     summary = f"path shade {result.path_shade:.2f}, shaded fraction {result.shaded_fraction:.2f} ({hours})"
     ax.set_title(f"{title}\n{summary}" if title else summary, fontsize=9)
     fig.tight_layout()
-    _save(fig, Path(path))
-
-
-def _save(fig: plt.Figure, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(suffix=".png", prefix=f".{path.stem}.", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png")
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    fig.savefig(Path(path), format="png")
+    plt.close(fig)

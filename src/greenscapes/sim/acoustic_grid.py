@@ -41,7 +41,7 @@ A_ii = Σ_faces D_f/h² + λ_i, A_ij = −D_f/h², so A·Ē = q with q = Q/h³ i
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -72,7 +72,7 @@ class AcousticConfig:
         Voxel side h [m].
     height_m
         Domain height [m] (E = 0 above; crowns are clipped to it). 24 m holds the crowns of the
-        table's large trees at their median height (≤ 22 m).
+        table's large trees at their median height (≤ 23.3 m, Ulmus americana).
     margin_m
         Margin around the bounding box of the lot and the source [m].
     speed_of_sound_m_s
@@ -147,13 +147,7 @@ class AcousticConfig:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"acoustics: {name} must be > 0, got {getattr(self, name)!r}")
-        for name in (
-            "margin_m",
-            "air_absorption_db_per_km",
-            "scatter_loss",
-            "diffusion_weight",
-            "anisotropy",
-        ):
+        for name in ("margin_m", "air_absorption_db_per_km", "anisotropy"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"acoustics: {name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("leaf_absorption", "diffusion_weight", "scatter_loss"):
@@ -179,10 +173,6 @@ class AcousticConfig:
     def air_decay_per_s(self) -> float:
         """λ_air = c·m, m = (dB/km)/1000/(10·log10 e) [1/s]."""
         return self.speed_of_sound_m_s * self.air_absorption_db_per_km / 1000.0 / DB_PER_NEPER
-
-    def to_json(self) -> dict[str, object]:
-        """The constants as a JSON-ready dict."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 @dataclass(frozen=True)

@@ -50,8 +50,9 @@ r_k = q − A·Ē_free − A·δ_k the residual [J/m³], E_r^(k) = Ē_free(r) + 
 receiver r, E_r^(0) = Ē_free(r) (a receiver with E_r ≤ 0 has not converged). The residual norm is
 dominated by the voxels near the source, where Ē is largest; the second test controls what the
 metric uses, ΔL at every receiver, wherever its Ē lies. With τ = 0.05 dB the receiver values were
-within 0.03 dB of a 10⁻¹⁰ solve on 15 layout styles on both benchmark sites (error after the stop
-≈ 0.3·τ typically, ≤ 0.6·τ observed). An :class:`AcousticModel` keeps working state: do not share
+within 0.03 dB of a 10⁻¹⁰ solve on 15 layout styles on both benchmark sites when the stop was chosen
+(a one-off check; ``benchmarks/bench_acoustics.py`` reports the error of its two scenes: 0.0007 and
+0.012 dB). It is an observed margin, not a bound. An :class:`AcousticModel` keeps working state: do not share
 one between threads.
 """
 

@@ -35,9 +35,9 @@ Propagation
     Departure from METHODS ("Path shade — shadow propagation": Δs = a·b^(−q) with b > 1, no
     normalisation). There a voxel's total shadow on the layer q below is (2q + 1)²·b^(−q/s_z), which
     depends strongly on q, so the voxels nearest the ground dominate and the shadow of a deep crown
-    is centred well short of its projection (at b = 1.98 and sun elevations 30–70°, by up to 5.2 m
-    for a crown centred at 8 m with semi-axes 4 m, up to 7.1 m for one centred at 12 m with
-    semi-height 5 m). Dividing by the pyramid area makes every voxel cast the same total shadow
+    is centred well short of its projection (at b = 1.98 and sun elevations 30–70°, by 4–7 m for
+    crowns centred at 8 m with semi-axes 4 m and at 12 m with semi-height 5 m, the deep crowns of
+    ``tests/test_shade.py``). Dividing by the pyramid area makes every voxel cast the same total shadow
     κ·a_v·b^(−q·v/s_z), and with b = 1 the propagation conserves mass like the direct beam: the
     shadow of a centrally symmetric crown is centred at the ground projection of its centre,
     h·cot(elevation) along the anti-solar azimuth (to within the rounding; ``tests/test_shade.py``

@@ -14,8 +14,9 @@ import numpy as np
 #: Class code of sky pixels in a segmentation buffer.
 SKY = 0
 #: Pixel scale of :func:`flatness`: a detrended skyline whose roughness sum (std + mean |Δy| + RMS Δ²y)
-#: is 8 px scores e⁻¹ ≈ 0.37. 8 px is 6 % of the 128-px-high default eye view: rooftop noise of a pixel
-#: or two stays "flat" (≥ 0.8), a row of crowns a few tens of pixels tall is clearly not.
+#: is 8 px scores e⁻¹ ≈ 0.37. 8 px is 6 % of the 128-px-high default eye view: over 512 columns,
+#: steps of 1 or 2 px every 64 columns score 0.92 and 0.85, random 0–1 px jitter in every column 0.76,
+#: and a row of crowns 30 px tall 0.22.
 FLATNESS_SCALE_PX = 8.0
 #: Half-width of the autocorrelation search window of :func:`periodicity`, relative to the
 #: FFT-implied wavelength λ_F (one FFT bin at k ≈ n/λ_F spans λ_F·(1 ± 1/k), ≤ ±25 % from k = 4 on).
