@@ -31,6 +31,7 @@ from greenscapes.site.summary import site_summary
 
 if TYPE_CHECKING:
     from greenscapes.evaluate import Evaluator, Metrics
+    from greenscapes.layout.repair import RepairField
     from greenscapes.layout.viewpoints import Viewpoints
     from greenscapes.layout.vlm_config import Backend
     from greenscapes.scene import Scene
@@ -310,11 +311,16 @@ class _Built:
 
 
 def _build(
-    proposed: _Proposed, loaded: LoadedSite, request: ProposeRequest, viewpoints: Viewpoints
+    proposed: _Proposed,
+    loaded: LoadedSite,
+    request: ProposeRequest,
+    viewpoints: Viewpoints,
+    field: RepairField | None,
 ) -> _Built:
-    """Repair a proposal (existing trees stay as mapped), build its scene, describe it."""
+    """Repair a proposal with the site's repair ``field`` (existing trees stay as mapped: no field
+    needed), build its scene, describe it."""
     from greenscapes.export.geojson import instance_features
-    from greenscapes.layout.repair import RepairField, repair
+    from greenscapes.layout.repair import repair
     from greenscapes.plants.species import load_library
     from greenscapes.scene import StaticScene, build_scene
     from greenscapes.sim.style_metrics import style_descriptors
@@ -326,7 +332,9 @@ def _build(
     radius_m = instances.radius_m(masks.grid)
     lonlat = site.frame.local_to_lonlat(xy) if len(xy) else np.zeros((0, 2))
     if proposed.species is None:  # a proposal is made feasible; existing trees stay as mapped
-        fixed = repair(xy, radius_m, instances.cls, RepairField.from_masks(masks))
+        if field is None:
+            raise ValueError("a proposal needs the site's repair field")
+        fixed = repair(xy, radius_m, instances.cls, field)
         keep, positions = fixed.kept, fixed.xy_m
         per_instance = zip(instances.cls, fixed.status, fixed.moved_m, fixed.reason, strict=True)
         repair_record: dict[str, Any] = fixed.summary() | {
@@ -400,6 +408,7 @@ def run_propose(
     receives the fallback warnings (default: one line each on stderr). Returns the proposal
     records (proposal.json).
     """
+    from greenscapes.layout.repair import RepairField
     from greenscapes.layout.viewpoints import choose_viewpoints
     from greenscapes.layout.vlm_config import resolve_backend
 
@@ -415,7 +424,9 @@ def run_propose(
     base = conditioning_image(loaded.masks)
     proposals = _propose_instances(request, loaded, base, backend, warn or _warn_stderr)
     viewpoints = choose_viewpoints(loaded.site, loaded.masks)
-    built = [_build(p, loaded, request, viewpoints) for p in proposals]
+    # the repair field depends on the site only: built once for all K proposals
+    field = RepairField.from_masks(loaded.masks) if any(p.species is None for p in proposals) else None
+    built = [_build(p, loaded, request, viewpoints, field) for p in proposals]
     folders = [""] if len(built) == 1 else [f"proposal_{i}" for i in range(1, len(built) + 1)]
     with staged_output(out_dir) as stage:
         write_site(stage, loaded)

@@ -219,11 +219,11 @@ class VlmProposer:
                     fallback.record | record | {"backend": "offline", "fallback_reason": reason},
                 )
             image = checked.image
+            from_image = extract_instances(image, unknown=~masks.editable)
         else:
             offline = self.offline.propose(inputs, seed)
-            image, layer_counts = offline.image, offline.layer_counts
+            image, from_image, layer_counts = offline.image, offline.instances, offline.layer_counts
             record["edit"] = {"backend": "offline", "status": "image editing not enabled for this endpoint"}
-        from_image = extract_instances(image, unknown=~masks.editable)
         instances, source = self._annotate(image, from_image, seed, record)
         viewpoints = self._viewpoints(image, masks, seed, record)
         record |= {"instances_from": source, "fallback_reason": None}
