@@ -426,6 +426,10 @@ class AcousticModel:
         else:
             self.free = self._pcg(self.rhs, no_receivers, FREE_FIELD_RTOL, FREE_FIELD_TOL_DB)[0]
         self._free_recv = self.at_receivers(self.free)
+        self._ear_free = self.ear_slice(self.free).copy()
+        self._building_cover = np.any(self.building.reshape(self.grid.shape), axis=0)
+        for fixed in (self._ear_free, self._building_cover):
+            fixed.flags.writeable = False
         self._free_residual = self.rhs - self.matrix_free @ self.free
         self._last_cells = np.zeros(0, dtype=np.int64)
         self._touched = np.zeros(0, dtype=np.int64)
@@ -539,9 +543,9 @@ class AcousticModel:
             iterations=iterations,
             unknowns=self.unknowns,
             ear_with=self.ear_slice(field).copy(),
-            ear_free=self.ear_slice(self.free).copy(),
+            ear_free=self._ear_free,
             vegetation_cover=density.reshape(self.grid.shape).max(axis=0),
-            building_cover=np.any(self.building.reshape(self.grid.shape), axis=0),
+            building_cover=self._building_cover,
             extent_m=self.grid.extent_m,
         )
 

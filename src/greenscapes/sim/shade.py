@@ -304,6 +304,9 @@ class ShadeModel:
             cell_of_px[on_path], return_inverse=True, return_counts=True
         )
         self.path_rows, self.path_cols = np.divmod(path_cells.astype(np.int64), nx)
+        self.path_mask = np.zeros((ny, nx), dtype=bool)
+        self.path_mask[self.path_rows, self.path_cols] = True
+        self.path_mask.flags.writeable = False
         self.path_area_m2 = path_counts * px_area
         all_counts = np.bincount(cell_of_px[inside], minlength=ny * nx)
         k = len(sun)
@@ -352,8 +355,6 @@ class ShadeModel:
         else:
             by_hour = frac_by_hour = np.full(len(self.sun), np.nan)
         ny, nx = self.grid.shape
-        path_mask = np.zeros(ny * nx, dtype=bool)
-        path_mask[self.path_rows * nx + self.path_cols] = True
         if s_all is None:
             field = np.full(ny * nx, np.nan, dtype=np.float32)
             field[self.path_rows * nx + self.path_cols] = value.mean(axis=0)
@@ -368,7 +369,7 @@ class ShadeModel:
             shaded_fraction_by_hour=frac_by_hour,
             field=field.reshape(ny, nx),
             grid=self.grid,
-            path_mask=path_mask.reshape(ny, nx),
+            path_mask=self.path_mask,
             path_area_m2=total,
         )
 
