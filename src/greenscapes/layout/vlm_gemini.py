@@ -17,9 +17,14 @@ import importlib
 from typing import Any
 
 from greenscapes.layout.vlm_config import Backend
-from greenscapes.layout.vlm_retry import PermanentError, ReplyError, TransientError
+from greenscapes.layout.vlm_retry import (
+    RETRIED_STATUS,
+    PermanentError,
+    ReplyError,
+    TransientError,
+    retry_after_s,
+)
 
-_RETRIED_STATUS = (408, 429, 500, 502, 503, 504)
 #: The Gemini API version of the requests (image output is documented for v1beta).
 API_VERSION = "v1beta"
 
@@ -33,26 +38,6 @@ def _transport_errors() -> tuple[type[BaseException], ...]:
         except (ImportError, AttributeError):
             continue
     return tuple(found)
-
-
-def retry_after_s(headers: Any, details: Any) -> float | None:
-    """The server's retry delay [s]: a numeric ``Retry-After`` header, else Gemini's
-    ``google.rpc.RetryInfo`` ``retryDelay`` ("5s"); None when neither is given."""
-    value = headers.get("retry-after") if headers is not None else None
-    if value is not None:
-        try:
-            return float(value)
-        except ValueError:
-            pass
-    error = details.get("error", {}) if isinstance(details, dict) else {}
-    for detail in error.get("details", []) if isinstance(error, dict) else []:
-        delay = detail.get("retryDelay") if isinstance(detail, dict) else None
-        if isinstance(delay, str) and delay.endswith("s"):
-            try:
-                return float(delay[:-1])
-            except ValueError:
-                continue
-    return None
 
 
 class GeminiClient:
@@ -81,7 +66,7 @@ class GeminiClient:
             return self._client.models.generate_content(model=model, contents=[image, prompt], config=config)
         except self._api_error as exc:
             reason = f"HTTP {exc.code} {exc.status or ''}".strip()
-            if exc.code in _RETRIED_STATUS:
+            if exc.code in RETRIED_STATUS:
                 headers = getattr(exc.response, "headers", None)
                 raise TransientError(reason, retry_after_s(headers, exc.details)) from None
             raise PermanentError(f"{reason}: {exc.message or 'request refused'}") from None

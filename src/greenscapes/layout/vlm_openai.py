@@ -17,11 +17,15 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 from greenscapes.layout.vlm_config import Backend
-from greenscapes.layout.vlm_gemini import retry_after_s
-from greenscapes.layout.vlm_retry import PermanentError, ReplyError, TransientError
+from greenscapes.layout.vlm_retry import (
+    RETRIED_STATUS,
+    PermanentError,
+    ReplyError,
+    TransientError,
+    retry_after_s,
+)
 
 T = TypeVar("T")
-_RETRIED_STATUS = (408, 429, 500, 502, 503, 504)
 
 
 class OpenAIClient:
@@ -50,7 +54,7 @@ class OpenAIClient:
         except openai.APIConnectionError as exc:
             raise TransientError(f"connection failed ({type(exc.__cause__ or exc).__name__})") from None
         except openai.APIStatusError as exc:
-            if exc.status_code in _RETRIED_STATUS:
+            if exc.status_code in RETRIED_STATUS:
                 raise TransientError(
                     f"HTTP {exc.status_code}", retry_after_s(exc.response.headers, None)
                 ) from None

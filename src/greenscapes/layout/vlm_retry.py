@@ -18,11 +18,13 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from greenscapes.errors import ProposerError
 
 T = TypeVar("T")
+#: HTTP statuses retried as transient: timeout, too many requests, server errors.
+RETRIED_STATUS = (408, 429, 500, 502, 503, 504)
 
 
 class TransientError(Exception):
@@ -102,3 +104,23 @@ def run_pass(
                 raise PassFailedError(f"{exc} (after {tries})", log) from None
             if isinstance(exc, TransientError):
                 sleep(policy.delay_s(log.attempts, exc.retry_after_s))
+
+
+def retry_after_s(headers: Any, details: Any) -> float | None:
+    """The server's retry delay [s]: a numeric ``Retry-After`` header, else Gemini's
+    ``google.rpc.RetryInfo`` ``retryDelay`` ("5s"); None when neither is given."""
+    value = headers.get("retry-after") if headers is not None else None
+    if value is not None:
+        try:
+            return float(value)
+        except ValueError:
+            pass
+    error = details.get("error", {}) if isinstance(details, dict) else {}
+    for detail in error.get("details", []) if isinstance(error, dict) else []:
+        delay = detail.get("retryDelay") if isinstance(detail, dict) else None
+        if isinstance(delay, str) and delay.endswith("s"):
+            try:
+                return float(delay[:-1])
+            except ValueError:
+                continue
+    return None
