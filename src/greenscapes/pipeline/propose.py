@@ -1,13 +1,10 @@
-"""The only place that composes the stages; the CLI calls these functions."""
+"""``greenscapes propose``: proposals for a prompt, their instances, repaired into feasible scenes."""
 
 from __future__ import annotations
 
-import json
-import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from importlib.resources import files
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -16,136 +13,21 @@ import shapely
 
 from greenscapes.config import SiteConfig
 from greenscapes.errors import ConfigError, InputError
-from greenscapes.export.geojson import site_features, write_feature_collection
+from greenscapes.export.geojson import write_feature_collection
 from greenscapes.export.manifest import manifest
 from greenscapes.export.outdir import check_output_dir, staged_output, write_json
-from greenscapes.export.rasters import write_masks_geotiff, write_png
+from greenscapes.export.rasters import write_png
 from greenscapes.layout.instances import Instances
 from greenscapes.layout.vlm_config import VlmSettings
+from greenscapes.pipeline.site import LoadedSite, load_site, write_site
 from greenscapes.plants.species import PLANT_CLASSES
-from greenscapes.site.lot import LotSpec
-from greenscapes.site.raster import Masks, conditioning_image, rasterize_site
-from greenscapes.site.read import read_features
-from greenscapes.site.site import Site, build_site
-from greenscapes.site.summary import site_summary
+from greenscapes.site.raster import Masks, conditioning_image
 
 if TYPE_CHECKING:
-    from greenscapes.evaluate import Evaluator, Metrics
     from greenscapes.layout.repair import RepairField
     from greenscapes.layout.viewpoints import Viewpoints
     from greenscapes.layout.vlm_config import Backend
     from greenscapes.scene import Scene
-
-#: The embedded demo: Vanha kirkkopuisto, Helsinki, clipped from OpenStreetMap
-#: (© OpenStreetMap contributors, ODbL 1.0) by scripts/make_demo_site.py.
-DEMO_SITE = Path(str(files("greenscapes") / "data" / "demo_site.osm"))
-DEMO_LOT = "way/28238099"
-
-
-@dataclass(frozen=True, slots=True)
-class LoadedSite:
-    """A site and its rasters, ready for the later stages."""
-
-    site: Site
-    masks: Masks
-    lot_spec: LotSpec
-
-
-def load_site(path: Path | None, lot: str | None, config: SiteConfig) -> LoadedSite:
-    """Read ``path`` (the demo site when ``None``), choose the lot, rasterise it.
-
-    Raises
-    ------
-    InputError
-        Unreadable input, no such lot, or a lot without plantable grass.
-    ConfigError
-        An invalid ``--lot`` or resolution.
-    """
-    if path is None:
-        path, lot = DEMO_SITE, lot or DEMO_LOT
-    spec = LotSpec.parse(lot)
-    site = build_site(read_features(path), spec, config)
-    masks = rasterize_site(site, config)
-    if not masks.planting.any():
-        raise InputError(
-            f"{path}: lot {site.lot_id} ({site.lot_name or 'unnamed'}) has no plantable grass "
-            f"({masks.area_m2(masks.editable):.0f} m² of grass before setbacks)"
-        )
-    return LoadedSite(site=site, masks=masks, lot_spec=spec)
-
-
-def style_scene(loaded: LoadedSite, style: str, seed: int = 0, repaired: bool = False) -> Scene:
-    """The offline engine's proposal of a named style on a loaded site as a scene, from the painted
-    truth (exact centres and radii, before extraction), made feasible by :func:`repair` when
-    ``repaired``, with the path-network viewpoints; species drawn with the same seed. For benchmarks
-    and tests."""
-    from greenscapes.layout.context import build_context
-    from greenscapes.layout.procedural import propose
-    from greenscapes.layout.repair import RepairField, repair
-    from greenscapes.layout.styles import load_styles
-    from greenscapes.layout.viewpoints import choose_viewpoints
-    from greenscapes.plants.species import load_library
-    from greenscapes.scene import StaticScene, build_scene
-
-    site, masks = loaded.site, loaded.masks
-    static = StaticScene(site, masks, choose_viewpoints(site, masks), load_library())
-    truth = propose(build_context(site, masks), conditioning_image(masks), load_styles()[style], seed).truth
-    xy, radius, cls = truth.xy_m(masks.grid), truth.radius_m(masks.grid), truth.cls
-    if repaired:
-        fixed = repair(xy, radius, cls, RepairField.from_masks(masks))
-        xy, radius, cls = fixed.xy_m[fixed.kept], radius[fixed.kept], cls[fixed.kept]
-    return build_scene(xy, radius, cls, static, seed=seed)
-
-
-def write_site(stage: Path, loaded: LoadedSite) -> dict[str, Any]:
-    """Write the site outputs into ``stage``; return the summary."""
-    site, masks = loaded.site, loaded.masks
-    summary = site_summary(site, masks)
-    write_png(stage / "site.png", conditioning_image(masks))
-    for name in ("lot", "editable", "planting", "exclusion", "paths"):
-        write_png(stage / f"mask_{name}.png", getattr(masks, name))
-    write_masks_geotiff(stage / "masks.tif", masks, site.frame)
-    write_feature_collection(stage / "site.geojson", site_features(site))
-    write_json(stage / "site.json", summary)
-    return summary
-
-
-def run_site(path: Path | None, lot: str | None, out_dir: Path, config: SiteConfig) -> dict[str, Any]:
-    """``greenscapes site``: load, rasterise and write a site into ``out_dir``."""
-    check_output_dir(out_dir)
-    loaded = load_site(path, lot, config)
-    with staged_output(out_dir) as stage:
-        summary = write_site(stage, loaded)
-        record = manifest("site", config, [loaded.site.source])
-        record["lot"] = loaded.lot_spec.describe()
-        write_json(stage / "manifest.json", record)
-    return summary
-
-
-def run_species_show(name: str, out_dir: Path, seed: int = 0) -> dict[str, Any]:
-    """``greenscapes species show``: mesh (GLB), picture, acoustic descriptors, kernel plot."""
-    from greenscapes.plants.acoustic_descriptors import AcousticParams, cached_descriptors
-    from greenscapes.plants.meshes import export_glb, tree_mesh
-    from greenscapes.plants.species import load_library
-    from greenscapes.report.plots import plot_species_kernels, render_mesh
-
-    check_output_dir(out_dir)
-    lib = load_library()
-    j = lib.index(name)
-    sp = lib.species[j]
-    mesh = tree_mesh(sp.form(), seed)
-    params = AcousticParams()
-    descriptors = cached_descriptors(mesh, params)
-    record = {"species": sp.name, "mesh_seed": seed, "triangles": len(mesh.faces), **descriptors.to_json()}
-    with staged_output(out_dir) as stage:
-        export_glb(mesh, stage / f"{sp.slug}.glb")
-        render_mesh(mesh, stage / f"{sp.slug}.png", title=f"{sp.name} ({sp.common_name})")
-        plot_species_kernels(lib, j, stage / "kernels_pca.png")
-        write_json(stage / "descriptors.json", record)
-        write_json(
-            stage / "manifest.json", manifest("species show", params, [], seed=seed) | {"species": sp.name}
-        )
-    return record
 
 
 @dataclass(frozen=True)
@@ -446,116 +328,3 @@ def run_propose(
             record["proposals"] = [b.record["proposer"] for b in built]
         write_json(stage / "manifest.json", record)
     return [b.record for b in built]
-
-
-@dataclass(frozen=True)
-class EvaluateRequest:
-    """What ``greenscapes evaluate`` asks for besides the site: the layout, an optional skyline
-    target profile file, an optional source point (x_m, y_m) and an optional date (ISO)."""
-
-    layout: Path
-    skyline_target: Path | None = None
-    source_m: tuple[float, float] | None = None
-    date: str | None = None
-
-
-def read_profile(path: Path) -> tuple[float, ...]:
-    """Numbers from a text file (separated by commas, blanks or new lines) or a JSON list."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read the target profile ({exc.strerror})") from None
-    try:
-        values = json.loads(text) if text.lstrip().startswith("[") else text.replace(",", " ").split()
-        numbers = tuple(float(v) for v in values)
-    except (ValueError, TypeError):
-        raise InputError(f"{path}: the target profile must be a list of numbers") from None
-    if len(numbers) < 2 or not all(math.isfinite(v) for v in numbers):
-        raise InputError(f"{path}: the target profile needs at least two finite numbers")
-    return numbers
-
-
-def run_evaluate(
-    request: EvaluateRequest, path: Path | None, lot: str | None, out_dir: Path, config: SiteConfig
-) -> dict[str, Any]:
-    """``greenscapes evaluate``: every surrogate of a layout on its site (metrics.json) and the
-    pictures: per viewpoint the fisheye and eye-level views (segmentation and shaded), the path-shade
-    map and the acoustic ear-height slice."""
-    from greenscapes.evaluate import Evaluator, EvaluatorConfig
-    from greenscapes.layout.from_layout import read_layout
-    from greenscapes.layout.viewpoints import choose_viewpoints
-    from greenscapes.plants.species import load_library
-    from greenscapes.scene import StaticScene
-    from greenscapes.sim.sun import SunConfig
-
-    check_output_dir(out_dir)
-    target = None if request.skyline_target is None else read_profile(request.skyline_target)
-    loaded = load_site(path, lot, config)
-    static = StaticScene(
-        loaded.site, loaded.masks, choose_viewpoints(loaded.site, loaded.masks), load_library()
-    )
-    scene = read_layout(request.layout, static)
-    eval_config = EvaluatorConfig(sun=SunConfig(date=request.date), source_m=request.source_m,
-                                  skyline_target=target)  # fmt: skip
-    evaluator = Evaluator(static, eval_config)
-    result = evaluator.evaluate(scene)
-    vp = static.viewpoints
-    metrics: dict[str, Any] = result.to_json() | {"instances": len(scene), "viewpoints": [
-        {"index": i, "x_m": float(xy[0]), "y_m": float(xy[1]), "azimuth_deg": float(az), **v}
-        for i, (xy, az, v) in enumerate(zip(vp.xy_m, vp.azimuth_deg, result.per_view, strict=True))
-    ]}  # fmt: skip
-    inputs = [
-        loaded.site.source,
-        request.layout,
-        *([request.skyline_target] if request.skyline_target else []),
-    ]
-    with staged_output(out_dir) as stage:
-        _evaluate_pictures(stage, evaluator, scene, result, target)
-        write_json(stage / "metrics.json", metrics)
-        write_json(
-            stage / "manifest.json", manifest("evaluate", {"site": config, "evaluator": eval_config}, inputs)
-        )
-    return metrics
-
-
-def _evaluate_pictures(
-    stage: Path, evaluator: Evaluator, scene: Scene, result: Metrics, target: tuple[float, ...] | None
-) -> None:
-    """The pictures of ``greenscapes evaluate`` (see :func:`run_evaluate`), from the evaluation's
-    own view buffers."""
-    from PIL import Image
-
-    from greenscapes.report.acoustic_plots import acoustic_slice_picture
-    from greenscapes.report.plots import eye_level_picture, segmentation_picture
-    from greenscapes.report.shade_plots import path_shade_picture
-    from greenscapes.report.shaded_views import shaded_view
-    from greenscapes.sim.raycast import RayGeometry
-    from greenscapes.sim.skyline import detrend, skyline_profile, target_profile, user_target
-    from greenscapes.sim.views import eye_level_rays, fisheye_rays
-
-    vp, views = evaluator.static.viewpoints, evaluator.config.views
-    geom = RayGeometry.from_scene(scene, buildings=evaluator.buildings)
-    lib = evaluator.static.library
-    foliage = np.array([lib.species[j].foliage_rgb for j in scene.species], dtype=float).reshape(-1, 3)
-    sun = evaluator.sun.vectors[int(np.argmax(evaluator.sun.elevation_deg))]
-    dirs, valid, _ = fisheye_rays(views.fisheye_px, views.projection)
-    for i, (xy, az, b) in enumerate(zip(vp.xy_m, vp.azimuth_deg, result.buffers, strict=True)):
-        origin = np.array([xy[0], xy[1], vp.eye_height_m])
-        seg = segmentation_picture(b["fisheye_cls"], b["fisheye_instance"])
-        shaded = shaded_view(b, "fisheye", dirs, origin, geom, foliage, sun)
-        shaded[~valid.reshape(seg.shape[:2])] = 255
-        Image.fromarray(np.concatenate([seg, shaded], axis=1)).save(stage / f"fisheye_{i}.png")
-        y = skyline_profile(b["eye_cls"])
-        goal = target_profile(y) if target is None else detrend(user_target(np.asarray(target), y.size))
-        title = f"viewpoint {i}: SVF {result.per_view[i]['svf']:.2f}"
-        eye_level_picture(b["eye_cls"], b["eye_instance"], y, y - detrend(y) + goal, stage / f"eye_{i}.png",
-                          title=title)  # fmt: skip
-        eye = eye_level_rays(views.eye_px[0], views.eye_px[1], views.hfov_deg, float(az))
-        Image.fromarray(shaded_view(b, "eye", eye, origin, geom, foliage, sun)).save(
-            stage / f"eye_{i}_shaded.png"
-        )
-    v = result.values
-    title = f"biomass {v['biomass_kg']:,.0f} kg in {len(scene)} instances"
-    path_shade_picture(result.shade, scene, stage / "path_shade.png", title=title)
-    title = f"excess attenuation at 2 m, energy mean {v['acoustic_db']:.2f} dB"
-    acoustic_slice_picture(result.acoustic, stage / "acoustic.png", title=title)
