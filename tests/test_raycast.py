@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from greenscapes.config import SiteConfig
-from greenscapes.layout.viewpoints import Viewpoints
 from greenscapes.pipeline import load_site, style_scene
 from greenscapes.sim.raycast import (
     BUILDING,
@@ -20,6 +19,7 @@ from greenscapes.sim.raycast import (
     reach_table,
 )
 from greenscapes.sim.views import eye_level_rays, fisheye_rays, fisheye_theta, render_all, render_viewpoint
+from greenscapes.viewpoint import Viewpoints
 
 EMPTY: tuple[list[list[np.ndarray]], list[float]] = ([], [])
 

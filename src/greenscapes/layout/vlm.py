@@ -40,7 +40,6 @@ from greenscapes.layout.extract import extract_instances
 from greenscapes.layout.instances import Instances
 from greenscapes.layout.procedural import propose
 from greenscapes.layout.styles import PALETTE_HEX, TEMPLATE_DIR, Style
-from greenscapes.layout.viewpoints import Viewpoints
 from greenscapes.layout.vlm_config import Backend
 from greenscapes.layout.vlm_retry import PassFailedError, PassLog, RetryPolicy, run_pass
 from greenscapes.layout.vlm_validate import (
@@ -54,6 +53,7 @@ from greenscapes.layout.vlm_validate import (
     viewpoints_from_reply,
 )
 from greenscapes.site.raster import Masks
+from greenscapes.viewpoint import Viewpoints
 
 #: Above this many instances (extracted from the edited image) the dot variant replaces boxes.
 DOTS_ABOVE = 150

@@ -43,10 +43,10 @@ from skimage.color import rgb2lab
 from greenscapes.errors import InputError
 from greenscapes.layout.extract import box_label, instances_from_boxes
 from greenscapes.layout.instances import Instances
-from greenscapes.layout.viewpoints import Viewpoints
 from greenscapes.layout.vlm_retry import ReplyError
 from greenscapes.plants.species import PLANT_CLASSES
 from greenscapes.site.raster import Masks, palette_array
+from greenscapes.viewpoint import Viewpoints
 
 #: A list reply is rejected when more than this fraction of its items is invalid.
 MAX_DROPPED_FRACTION = 0.2

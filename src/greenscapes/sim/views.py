@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from greenscapes.layout.viewpoints import Viewpoints
 from greenscapes.sim.column_cast import cast_columns, column_slopes
 from greenscapes.sim.raycast import SKY, RayGeometry, cast_rays, ray_sectors, reach_table
+from greenscapes.viewpoint import Viewpoints
 
 PROJECTIONS = ("orthographic", "equisolid")
 
