@@ -2,7 +2,7 @@
 
     python benchmarks/bench_site.py [--lot relation/6627217] [--repeat 5]
 
-Per stage (median over repeats, seconds): read (pyosmium, areas assembled), build (lot choice,
+Per stage (median over repeats, seconds): read (what the lot needs, areas assembled), build (lot choice,
 projection, classification, clipping), rasterise (classes, masks, setbacks); plus the whole
 ``greenscapes site`` command in a fresh process, outputs written (cold, includes imports).
 """
@@ -21,7 +21,7 @@ from pathlib import Path
 from greenscapes.config import SiteConfig
 from greenscapes.site.lot import LotSpec
 from greenscapes.site.raster import rasterize_site
-from greenscapes.site.read import read_features
+from greenscapes.site.read import read_site_features
 from greenscapes.site.site import build_site
 
 HELSINKI = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "osm" / "helsinki_center.osm.pbf"
@@ -37,7 +37,7 @@ def main() -> None:
     times: dict[str, list[float]] = {"read_s": [], "build_s": [], "rasterize_s": [], "total_s": []}
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        read = read_features(args.file)
+        read = read_site_features(args.file, LotSpec.parse(args.lot), config.margin_m)
         t1 = time.perf_counter()
         site = build_site(read, LotSpec.parse(args.lot), config)
         t2 = time.perf_counter()

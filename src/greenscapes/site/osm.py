@@ -16,12 +16,12 @@ from osmium.geom import WKBFactory
 from shapely.geometry.base import BaseGeometry
 
 from greenscapes.errors import InputError
-from greenscapes.site.classes import is_line_candidate, is_point_candidate
+from greenscapes.site.classes import RULES, is_line_candidate, is_point_candidate
 from greenscapes.site.features import Feature, ReadResult
 from greenscapes.site.sniff import Format
 
 #: Relation types that osmium assembles into areas.
-_AREA_RELATION_TYPES = frozenset({"multipolygon", "boundary"})
+AREA_RELATION_TYPES = frozenset({"multipolygon", "boundary"})
 
 
 def polygonal(geom: BaseGeometry) -> BaseGeometry | None:
@@ -57,6 +57,8 @@ def read_osm(path: Path, fmt: Format) -> ReadResult:
     area_relations: set[int] = set()
     assembled_relations: set[int] = set()
     processor = osmium.FileProcessor(osmium.io.File(str(path), fmt)).with_locations().with_areas()
+    for flt in _candidate_filters():
+        processor.with_filter(flt)
     try:
         for obj in processor:
             tags = {t.k: t.v for t in obj.tags}
@@ -81,7 +83,7 @@ def read_osm(path: Path, fmt: Format) -> ReadResult:
                     if line is not None:
                         features.append(Feature(f"way/{obj.id}", "line", tags, line))
             elif isinstance(obj, osmium.osm.Relation):
-                if tags.get("type") in _AREA_RELATION_TYPES and len(tags) > 1:
+                if tags.get("type") in AREA_RELATION_TYPES and len(tags) > 1:
                     area_relations.add(obj.id)
             elif isinstance(obj, osmium.osm.Area):
                 ref = f"way/{obj.orig_id()}" if obj.from_way() else f"relation/{obj.orig_id()}"
@@ -98,6 +100,25 @@ def read_osm(path: Path, fmt: Format) -> ReadResult:
             missing
         )
     return ReadResult(path=path, features=tuple(features), warnings=warnings)
+
+
+def _candidate_filters() -> list[osmium.BaseFilter]:
+    """C++ filters that drop the objects :func:`read_osm` would skip before Python sees them.
+
+    Untagged objects, nodes and ways without a key of the tag table's point or line rows
+    (:data:`~greenscapes.site.classes.RULES`), relations without a type. Areas pass all but the
+    first: every tagged area is a feature.
+    """
+    keep: list[osmium.BaseFilter] = [osmium.filter.EmptyTagFilter()]
+    for entity, keys in (
+        (osmium.osm.NODE, {r.key for r in RULES if r.kind == "point"}),
+        (osmium.osm.WAY, {r.key for r in RULES if r.kind == "line"}),
+        (osmium.osm.RELATION, {"type"}),
+    ):
+        flt = osmium.filter.KeyFilter(*sorted(keys))
+        flt.enable_for(entity)
+        keep.append(flt)
+    return keep
 
 
 def _line(way: osmium.osm.Way, warnings: Counter[str]) -> BaseGeometry | None:

@@ -1,4 +1,4 @@
-"""One entry point for every input format."""
+"""One entry point for every input format: all of a file, or what one site of it needs."""
 
 from __future__ import annotations
 
@@ -6,13 +6,36 @@ from pathlib import Path
 
 from greenscapes.site.features import ReadResult
 from greenscapes.site.geojson import read_geojson
+from greenscapes.site.lot import LotSpec
 from greenscapes.site.osm import read_osm
-from greenscapes.site.sniff import sniff_format
+from greenscapes.site.sniff import Format, sniff_format
+from greenscapes.site.window import read_window
 
 
 def read_features(path: Path) -> ReadResult:
     """Read an OSM XML / PBF or GeoJSON file, whichever its content is (see :mod:`.sniff`)."""
+    return _read_whole(path, sniff_format(path))
+
+
+def read_site_features(path: Path, spec: LotSpec, margin_m: float) -> ReadResult:
+    """The features the site of lot ``spec`` with ``margin_m`` needs, for :func:`~.site.build_site`.
+
+    An OSM PBF file (a downloaded city) is read lot-aware (:func:`~.window.read_window`): Python
+    sees what the lot needs, the rest is skipped in C++ and numpy, which still scan the file once
+    (about 40 ms per MB). GeoJSON and OSM XML are read whole.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read, or (PBF) no lot matches ``spec``.
+    """
     fmt = sniff_format(path)
+    if fmt == "pbf":
+        return read_window(path, spec, margin_m)
+    return _read_whole(path, fmt)
+
+
+def _read_whole(path: Path, fmt: Format) -> ReadResult:
     if fmt == "geojson":
         return read_geojson(path)
     return read_osm(path, fmt)

@@ -116,14 +116,7 @@ def build_site(read: ReadResult, lot_spec: LotSpec, config: SiteConfig) -> Site:
         Margin and the other site settings.
     """
     lot = choose_lot(read.features, lot_spec, read.path)
-    centroid = lot.geometry.centroid
-    frame = LocalFrame.for_lonlat(centroid.x, centroid.y)
-    lot_m = polygonal(frame.to_local(lot.geometry))
-    if lot_m is None:  # pragma: no cover - choose_lot only returns valid polygons
-        raise AssertionError("lot polygon vanished in projection")
-    minx, miny, maxx, maxy = lot_m.bounds
-    m = config.margin_m
-    bounds = (minx - m, miny - m, maxx + m, maxy + m)
+    frame, lot_m, bounds = site_frame(lot.geometry, config.margin_m)
     regions, trees = _classify_within(read.features, frame, bounds)
     return Site(
         source=read.path,
@@ -137,6 +130,20 @@ def build_site(read: ReadResult, lot_spec: LotSpec, config: SiteConfig) -> Site:
         trees=trees,
         warnings=dict(read.warnings),
     )
+
+
+def site_frame(
+    lot: BaseGeometry, margin_m: float
+) -> tuple[LocalFrame, BaseGeometry, tuple[float, float, float, float]]:
+    """The local frame of a lot (EPSG:4326), the lot in it, and the site box [m]: the lot's bounds
+    widened by ``margin_m``. Everything of the site is clipped to that box."""
+    centroid = lot.centroid
+    frame = LocalFrame.for_lonlat(centroid.x, centroid.y)
+    lot_m = polygonal(frame.to_local(lot))
+    if lot_m is None:  # pragma: no cover - choose_lot only returns valid polygons
+        raise AssertionError("lot polygon vanished in projection")
+    minx, miny, maxx, maxy = lot_m.bounds
+    return frame, lot_m, (minx - margin_m, miny - margin_m, maxx + margin_m, maxy + margin_m)
 
 
 def _classify_within(
