@@ -5,8 +5,9 @@
 Scenes as ``bench_evaluate``: the demo site (Vanha kirkkopuisto) with the agroecological proposal
 and Kaisaniemen puisto (relation/6627217 of the Helsinki extract) with the proposal for "picturesque
 clumps and open lawns", both seed 0, repaired. Per scene: the site set-up (:class:`AcousticModel`,
-once) and, per evaluation, the stages voxelise (crowns → vegetation voxels and coefficients),
-assemble (restore the previous rows, write the new ones), solve (PCG from the free field) and
+once, computed: the on-disk cache is not read) and, per evaluation, the stages voxelise (crowns →
+vegetation voxels and coefficients), assemble (restore the previous rows, write the new ones),
+solve (PCG from the free field) and
 receivers (interpolation, ΔL, slices); min and median over ``--repeat`` evaluations after one
 warm-up; the accuracy ``max_receiver_error_db`` = max_r |ΔL_r − ΔL_r,tight| [dB] against a solve to
 relative residual 10⁻¹⁰ (and receiver changes ≤ 10⁻⁶ dB). Targets for one evaluation:
@@ -59,7 +60,7 @@ def _evaluate_s(model: AcousticModel, scene: Scene) -> float:
 
 def bench(name: str, scene: Scene, repeat: int) -> dict[str, object]:
     t0 = time.perf_counter()
-    model = AcousticModel(scene.static.site, scene.static.masks, AcousticConfig())
+    model = AcousticModel(scene.static.site, scene.static.masks, AcousticConfig(), cache=False)
     setup_s = time.perf_counter() - t0
     model.evaluate(scene)
     totals = [_evaluate_s(model, scene) for _ in range(repeat)]

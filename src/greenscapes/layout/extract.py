@@ -94,8 +94,30 @@ class ExtractionConfig:
 @cache
 def _palette_lut(max_delta_e: float) -> np.ndarray:
     """(64³,) int8: the nearest palette colour of each quantised sRGB cell (at its centre), −1 if
-    farther than ``max_delta_e`` from every palette colour."""
-    _, colours = palette_array()
+    farther than ``max_delta_e`` from every palette colour.
+
+    Kept in the on-disk cache of :mod:`greenscapes.cache` (kind ``palette_lut``; 0.3 s to compute,
+    1 ms to read), keyed by the palette, ``max_delta_e``, this module's code and the numerical
+    environment."""
+    from greenscapes.cache import Key, entry_path, load_arrays, numeric_environment, save_arrays
+
+    names, colours = palette_array()
+    entry = entry_path(
+        Key("palette_lut")
+        .sources(__file__)
+        .value("environment", numeric_environment(("numpy", "scikit-image")))
+        .value("palette", [list(names), np.asarray(colours).tolist(), float(max_delta_e), _BITS])
+    )
+    stored = (load_arrays(entry) or {}).get("lut")
+    if stored is not None and stored.shape == (1 << 3 * _BITS,) and stored.dtype == np.int8:
+        return stored
+    lut = _compute_palette_lut(np.asarray(colours), max_delta_e)
+    save_arrays(entry, {"lut": lut})
+    return lut
+
+
+def _compute_palette_lut(colours: np.ndarray, max_delta_e: float) -> np.ndarray:
+    """:func:`_palette_lut` computed."""
     step = 256 >> _BITS
     levels = np.arange(1 << _BITS) * step + (step - 1) / 2
     cube = np.stack(np.meshgrid(levels, levels, levels, indexing="ij"), axis=-1).reshape(1, -1, 3)

@@ -61,6 +61,7 @@ import numpy as np
 import trimesh
 from trimesh.ray.ray_pyembree import RayMeshIntersector
 
+from greenscapes.cache import cache_root
 from greenscapes.errors import ConfigError, InputError
 
 #: Equal-area receiver patches over the full sphere for d (half of them per hemisphere).
@@ -265,11 +266,9 @@ def compute_descriptors(
 
 
 def default_cache_dir() -> Path:
-    """$GREENSCAPES_CACHE_DIR, else $XDG_CACHE_HOME/greenscapes, else ~/.cache/greenscapes."""
-    if root := os.environ.get("GREENSCAPES_CACHE_DIR"):
-        return Path(root)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "greenscapes"
+    """$GREENSCAPES_CACHE_DIR, else $XDG_CACHE_HOME/greenscapes, else ~/.cache/greenscapes
+    (:func:`greenscapes.cache.cache_root`)."""
+    return cache_root()
 
 
 def cache_key(mesh: trimesh.Trimesh, params: AcousticParams) -> str:

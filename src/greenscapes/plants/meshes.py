@@ -42,9 +42,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
+
+if TYPE_CHECKING:  # imported where a mesh is built: trimesh takes ~0.5 s to import
+    import trimesh
 
 CROWN_SHAPES: tuple[str, ...] = ("ellipsoid", "paraboloid", "cylinder", "inverted_paraboloid", "cone")
 
@@ -240,6 +243,8 @@ def tree_mesh(form: TreeForm, seed: int, max_triangles: int = 4000) -> trimesh.T
     ValueError
         If the budget leaves fewer than 16 cards, or the cards would not fit the crown.
     """
+    import trimesh
+
     if isinstance(max_triangles, bool) or not isinstance(max_triangles, int | np.integer):
         raise ValueError(f"max_triangles must be an integer, got {max_triangles!r}")
     n_trunk = 4 * _TRUNK_SECTIONS if form.trunk_diameter_m > 0 else 0  # sides + two cap fans
@@ -276,6 +281,8 @@ def export_glb(mesh: trimesh.Trimesh, path: Path) -> None:
     face) and every face colour becomes exact vertex colours; positions are stored as float32. No
     material is written, so glTF viewers use the spec's default single-sided material.
     """
+    import trimesh
+
     flat = mesh.copy()
     flat.unmerge_vertices()
     Path(path).write_bytes(trimesh.exchange.gltf.export_glb(flat))

@@ -32,7 +32,11 @@ Site set-up (:class:`AcousticModel`, once per site):
   (A_free·Ē_free = 0 away from the source voxel, so its coarse spaces hold fields Ē_free·(smooth
   factor): the relative correction the vegetation causes, to the same relative accuracy at receivers
   where Ē is 10⁻¹⁵ of its peak as near the source), then PCG from the stage-1 field until the stop
-  below with τ = :data:`FREE_FIELD_TOL_DB`. Only the stage-2 hierarchy is kept.
+  below with τ = :data:`FREE_FIELD_TOL_DB`. Only the stage-2 hierarchy is kept. Ē_free and that
+  hierarchy (float32 levels, the coarsest Cholesky factor) go to the on-disk cache of
+  :mod:`greenscapes.cache`, keyed by the grid, buildings, source, receivers, constants, this code
+  and the numerical environment: a later set-up of the same site reads them (tens of milliseconds
+  instead of seconds) and gives bit-identical metrics.
 
 Per scene (:meth:`AcousticModel.evaluate`): voxelise the crowns, overwrite only the rows of A that
 touch vegetation (the CSR pattern is fixed; the rows of the previous scene are restored first), and
@@ -58,6 +62,7 @@ one between threads.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -69,6 +74,7 @@ import scipy.sparse as sp
 import shapely
 from shapely.ops import nearest_points
 
+from greenscapes.cache import Key, entry_path, load_arrays, numeric_environment, save_arrays
 from greenscapes.errors import InputError
 from greenscapes.sim.acoustic_grid import (
     DB_PER_NEPER,
@@ -86,6 +92,7 @@ from greenscapes.sim.acoustic_grid import (
 
 if TYPE_CHECKING:
     from collections.abc import Callable
+    from pathlib import Path
 
     from greenscapes.scene import Scene
     from greenscapes.site.raster import Masks
@@ -109,6 +116,8 @@ FREE_FIELD_TOL_DB = 1e-4
 MAX_COARSE = 500
 #: Seed of numpy's global RNG during the pyamg set-up (its spectral-radius estimates draw from it).
 AMG_SEED = 0
+#: Layout of the cached site set-up (:class:`AcousticModel`); bump it when the stored arrays change.
+SETUP_CACHE_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -246,27 +255,96 @@ class _VCycle:
 
     Parameters
     ----------
-    hierarchy
-        A pyamg multilevel solver (its levels' A, P, R).
+    coarser
+        Per level but the coarsest: the float32 CSR (A, P, R), A None on the finest level (the
+        working matrix's copy is used).
+    coarse_factor
+        :func:`scipy.linalg.cho_factor` of the coarsest level's dense matrix.
     finest
-        The float64 CSR working matrix of the finest level (same pattern as ``hierarchy``'s).
+        The float64 CSR working matrix of the finest level (same pattern as the hierarchy's).
+    shape
+        The grid, (nz, ny, nx).
     """
 
     def __init__(
-        self, hierarchy: pyamg.MultilevelSolver, finest: sp.csr_matrix, shape: tuple[int, int, int]
+        self,
+        coarser: list[tuple[sp.csr_matrix | None, sp.csr_matrix, sp.csr_matrix]],
+        coarse_factor: tuple[np.ndarray, bool],
+        finest: sp.csr_matrix,
+        shape: tuple[int, int, int],
     ) -> None:
-        f32 = np.float32
         self._finest, self._shape = finest, shape
         self._inv_diag, self._face = stencil_form(finest, shape)
-        self._fine32 = finest.astype(f32)
+        self._fine32 = finest.astype(np.float32)
+        self._levels = [(self._fine32 if a is None else a, p, r) for a, p, r in coarser]
+        self._coarse = coarse_factor
+
+    @classmethod
+    def from_hierarchy(
+        cls, hierarchy: pyamg.MultilevelSolver, finest: sp.csr_matrix, shape: tuple[int, int, int]
+    ) -> _VCycle:
+        """The V-cycle of a pyamg multilevel solver (its levels' A, P, R)."""
+        f32 = np.float32
         levels = hierarchy.levels
-        self._levels = [
-            (self._fine32 if i == 0 else sp.csr_matrix(lv.A, dtype=f32), sp.csr_matrix(lv.P, dtype=f32),
+        coarser = [
+            (None if i == 0 else sp.csr_matrix(lv.A, dtype=f32), sp.csr_matrix(lv.P, dtype=f32),
              sp.csr_matrix(lv.R, dtype=f32))
             for i, lv in enumerate(levels[:-1])
         ]  # fmt: skip
         coarse = finest if len(levels) == 1 else levels[-1].A
-        self._coarse = sla.cho_factor(sp.csr_matrix(coarse).toarray())
+        return cls(coarser, sla.cho_factor(sp.csr_matrix(coarse).toarray()), finest, shape)
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The hierarchy as named arrays (:meth:`from_arrays`): per level i the CSR arrays of A
+        (i ≥ 1), P and R (R only where it is not the CSR transpose of P, bit for bit), and the
+        coarsest level's Cholesky factor."""
+        out: dict[str, np.ndarray] = {"levels": np.array(len(self._levels))}
+        for i, (a, p, r) in enumerate(self._levels):
+            named = [("A", a)] if i > 0 else []
+            named.append(("P", p))
+            if not _same_csr(sp.csr_matrix(p.T), r):
+                named.append(("R", r))
+            for name, m in named:
+                out |= {f"{name}{i}_data": m.data, f"{name}{i}_indices": m.indices,
+                        f"{name}{i}_indptr": m.indptr, f"{name}{i}_shape": np.array(m.shape)}  # fmt: skip
+        out["coarse_factor"], out["coarse_lower"] = self._coarse[0], np.array(self._coarse[1])
+        return out
+
+    @classmethod
+    def from_arrays(
+        cls, arrays: dict[str, np.ndarray], finest: sp.csr_matrix, shape: tuple[int, int, int]
+    ) -> _VCycle:
+        """The V-cycle of :meth:`to_arrays` on the working matrix ``finest``.
+
+        Raises
+        ------
+        KeyError, ValueError
+            The arrays do not describe a hierarchy of ``finest``.
+        """
+
+        def csr(name: str) -> sp.csr_matrix:
+            m = sp.csr_matrix(
+                (arrays[f"{name}_data"], arrays[f"{name}_indices"], arrays[f"{name}_indptr"]),
+                shape=tuple(int(n) for n in arrays[f"{name}_shape"]),
+            )
+            if m.dtype != np.float32:
+                raise ValueError(f"{name}: {m.dtype} is not float32")
+            return m
+
+        coarser: list[tuple[sp.csr_matrix | None, sp.csr_matrix, sp.csr_matrix]] = []
+        rows = finest.shape[0]
+        for i in range(int(arrays["levels"])):
+            a = csr(f"A{i}") if i > 0 else None
+            p = csr(f"P{i}")
+            r = csr(f"R{i}") if f"R{i}_data" in arrays else sp.csr_matrix(p.T)
+            if p.shape[0] != rows or r.shape != p.shape[::-1] or (a is not None and a.shape != (rows, rows)):
+                raise ValueError(f"level {i}: the shapes do not chain")
+            coarser.append((a, p, r))
+            rows = p.shape[1]
+        factor = arrays["coarse_factor"]
+        if factor.shape != (rows, rows) or factor.dtype != np.float64:
+            raise ValueError("the coarsest factor does not fit the hierarchy")
+        return cls(coarser, (factor, bool(arrays["coarse_lower"])), finest, shape)
 
     def update_rows(self, rows: np.ndarray) -> None:
         """Copy the rows ``rows`` of the working matrix into the float32 finest level."""
@@ -314,6 +392,40 @@ def _smoothed_aggregation(matrix: sp.csr_matrix, candidate: np.ndarray | None) -
         np.random.set_state(state)  # noqa: NPY002
 
 
+def _same_csr(a: sp.csr_matrix, b: sp.csr_matrix) -> bool:
+    """The same CSR arrays (order within the rows included) and values, bit for bit."""
+    return (
+        a.shape == b.shape
+        and a.dtype == b.dtype
+        and (a.indptr.dtype, a.indices.dtype) == (b.indptr.dtype, b.indices.dtype)
+        and np.array_equal(a.indptr, b.indptr)
+        and np.array_equal(a.indices, b.indices)
+        and np.array_equal(a.data.view(np.uint8), b.data.view(np.uint8))
+    )
+
+
+def _setup_key(
+    grid: VoxelGrid, building: np.ndarray, source_m: np.ndarray, receivers_m: np.ndarray,
+    config: AcousticConfig,
+) -> Key:  # fmt: skip
+    """The cache key of a site set-up: everything Ē_free and the stage-2 hierarchy depend on (the
+    operator is a function of the grid, the buildings and the constants; the code that assembles
+    and solves it is in this module and :mod:`~greenscapes.sim.acoustic_grid`)."""
+    from greenscapes.sim import acoustic_grid
+
+    return (
+        Key("acoustic_setup")
+        .value("format", SETUP_CACHE_VERSION)
+        .sources(__file__, acoustic_grid.__file__)
+        .value("environment", numeric_environment(("numpy", "scipy", "pyamg", "numba")))
+        .value("grid", [list(grid.origin_m), list(grid.shape), grid.voxel_m])
+        .value("config", dataclasses.asdict(config))
+        .array("building", np.asarray(building, dtype=bool))
+        .array("source", np.asarray(source_m, dtype=np.float64))
+        .array("receivers", np.asarray(receivers_m, dtype=np.float64))
+    )
+
+
 class AcousticModel:
     """Everything of the acoustic model that depends on the site only; :meth:`evaluate` per scene.
 
@@ -325,6 +437,11 @@ class AcousticModel:
         The constants.
     source
         (x_m, y_m) of the source [m]; default :func:`road_source_xy`.
+    cache
+        Read the free field and the stage-2 hierarchy from the on-disk cache
+        (:mod:`greenscapes.cache`, kind ``acoustic_setup``) when an earlier set-up of the same
+        inputs in the same numerical environment stored them, else compute and store them: the
+        arrays are bit-identical either way, so the metrics are too.
 
     Raises
     ------
@@ -338,6 +455,7 @@ class AcousticModel:
         masks: Masks,
         config: AcousticConfig = DEFAULT_CONFIG,
         source: tuple[float, float] | None = None,
+        cache: bool = True,
     ) -> None:
         sx, sy = road_source_xy(site) if source is None else (float(source[0]), float(source[1]))
         bx0, by0, bx1, by1 = site.bounds_m
@@ -355,7 +473,7 @@ class AcousticModel:
         building = _building_voxels(site, grid)
         receivers_xy = _receivers_xy(masks, np.array([sx, sy]), config.n_receivers, building, grid)
         receivers = np.column_stack([receivers_xy, np.full(len(receivers_xy), config.receiver_height_m)])
-        self._setup(grid, building, np.array([sx, sy, config.source_height_m]), receivers, config)
+        self._setup(grid, building, np.array([sx, sy, config.source_height_m]), receivers, config, cache)
 
     @classmethod
     def from_grid(
@@ -365,8 +483,9 @@ class AcousticModel:
         source_m: np.ndarray,
         receivers_m: np.ndarray,
         config: AcousticConfig = DEFAULT_CONFIG,
+        cache: bool = False,
     ) -> AcousticModel:
-        """A model on a given grid (synthetic sites, tests).
+        """A model on a given grid (synthetic sites, tests; ``cache`` as for the constructor).
 
         Parameters
         ----------
@@ -381,7 +500,7 @@ class AcousticModel:
         """
         model = cls.__new__(cls)
         model._setup(grid, np.asarray(building, dtype=bool).ravel(), np.asarray(source_m, dtype=float),
-                     np.asarray(receivers_m, dtype=float).reshape(-1, 3), config)  # fmt: skip
+                     np.asarray(receivers_m, dtype=float).reshape(-1, 3), config, cache)  # fmt: skip
         return model
 
     def _setup(
@@ -391,6 +510,7 @@ class AcousticModel:
         source_m: np.ndarray,
         receivers_m: np.ndarray,
         config: AcousticConfig,
+        cache: bool,
     ) -> None:
         self.config, self.grid, self.building = config, grid, building
         self.source_m, self.receivers_m = source_m, receivers_m
@@ -408,23 +528,19 @@ class AcousticModel:
         kz = float(np.clip(config.receiver_height_m / grid.voxel_m - 0.5, 0.0, nz - 1))
         self._ear_k, self._ear_t = min(int(kz), max(nz - 2, 0)), kz - min(int(kz), max(nz - 2, 0))
         self._vcycle: _VCycle | None = None
+        self.free: np.ndarray
         inv_diag = 1.0 / self.matrix_free.diagonal()
         self._precond: Callable[[np.ndarray], np.ndarray] = lambda r: r * inv_diag
-        no_receivers = np.zeros(len(receivers_m))
         if config.preconditioner == "amg":
-            # stage 1: constants as near-null space, the residual stop only
-            self._precond = _VCycle(_smoothed_aggregation(self.matrix_free, None), self._matrix, grid.shape)
-            self.free = self._pcg(self.rhs, no_receivers, FREE_FIELD_RTOL, math.inf)[0]
-            # stage 2 (kept for the scenes): Ē_free as near-null space, then polish Ē_free with it
-            self._vcycle = _VCycle(
-                _smoothed_aggregation(self.matrix_free, self.free), self._matrix, grid.shape
-            )
-            self._precond = self._vcycle
-            polish = self._pcg(self.rhs - self.matrix_free @ self.free, self.at_receivers(self.free),
-                               FREE_FIELD_RTOL, FREE_FIELD_TOL_DB)[0]  # fmt: skip
-            self.free = self.free + polish
+            entry = entry_path(_setup_key(grid, building, source_m, receivers_m, config)) if cache else None
+            vcycle = None if entry is None else self._load_setup(entry)
+            if vcycle is None:
+                vcycle = self._free_field_amg()
+                if entry is not None:
+                    save_arrays(entry, {"free": self.free, **vcycle.to_arrays()})
+            self._vcycle = self._precond = vcycle
         else:
-            self.free = self._pcg(self.rhs, no_receivers, FREE_FIELD_RTOL, FREE_FIELD_TOL_DB)[0]
+            self.free = self._pcg(self.rhs, np.zeros(len(receivers_m)), FREE_FIELD_RTOL, FREE_FIELD_TOL_DB)[0]
         self._free_recv = self.at_receivers(self.free)
         self._ear_free = self.ear_slice(self.free).copy()
         self._building_cover = np.any(self.building.reshape(self.grid.shape), axis=0)
@@ -434,6 +550,40 @@ class AcousticModel:
         self._last_cells = np.zeros(0, dtype=np.int64)
         self._touched = np.zeros(0, dtype=np.int64)
         self._density = np.zeros(0)
+
+    def _free_field_amg(self) -> _VCycle:
+        """Ē_free in two stages (module docstring); returns the stage-2 V-cycle."""
+        shape = self.grid.shape
+        # stage 1: constants as near-null space, the residual stop only
+        self._precond = _VCycle.from_hierarchy(
+            _smoothed_aggregation(self.matrix_free, None), self._matrix, shape
+        )
+        self.free = self._pcg(self.rhs, np.zeros(len(self.receivers_m)), FREE_FIELD_RTOL, math.inf)[0]
+        # stage 2 (kept for the scenes): Ē_free as near-null space, then polish Ē_free with it
+        vcycle = _VCycle.from_hierarchy(
+            _smoothed_aggregation(self.matrix_free, self.free), self._matrix, shape
+        )
+        self._precond = vcycle
+        polish = self._pcg(self.rhs - self.matrix_free @ self.free, self.at_receivers(self.free),
+                           FREE_FIELD_RTOL, FREE_FIELD_TOL_DB)[0]  # fmt: skip
+        self.free = self.free + polish
+        return vcycle
+
+    def _load_setup(self, entry: Path) -> _VCycle | None:
+        """Set Ē_free from a cache entry and return its stage-2 V-cycle; None (nothing set) when the
+        entry is missing or does not fit this grid."""
+        arrays = load_arrays(entry)
+        if arrays is None:
+            return None
+        try:
+            free = arrays["free"]
+            if free.shape != (self.grid.size,) or free.dtype != np.float64:
+                raise ValueError("the free field does not fit the grid")
+            vcycle = _VCycle.from_arrays(arrays, self._matrix, self.grid.shape)
+        except (KeyError, ValueError):
+            return None
+        self.free = free
+        return vcycle
 
     @property
     def unknowns(self) -> int:

@@ -21,21 +21,30 @@ A − γ. The unit vector toward the sun is therefore
 Date: ``None`` means the summer solstice of the site's hemisphere in the fixed year
 :data:`SOLSTICE_YEAR` (June 21 north of the equator, December 21 south of it), so that results are
 reproducible.
+
+Cache: :func:`sun_path` keeps its arrays in the on-disk cache of :mod:`greenscapes.cache` (kind
+``sun_path``), keyed by the position, configuration, CRS, this module's code and the versions of
+pvlib, pandas, numpy and pyproj; a cached path is bit-identical to a computed one, and reading it
+spares importing pvlib and pandas (about 0.3 s of a command).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
-import pvlib
 import pyproj
 
+from greenscapes.cache import Key, entry_path, load_arrays, package_versions, save_arrays
 from greenscapes.errors import ConfigError
 from greenscapes.geo import utm_epsg
 from greenscapes.site.site import Site
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: Year of the default (solstice) date.
 SOLSTICE_YEAR = 2025
@@ -123,6 +132,9 @@ def utc_of_solar_time(date: dt.date, hours_solar: np.ndarray, lon_deg: float) ->
     E(d) [min] is the equation of time of the day of year d (Spencer 1971), evaluated once for the
     day (it changes by < 0.5 min a day).
     """
+    import pandas as pd
+    import pvlib
+
     doy = date.timetuple().tm_yday
     eot_min = float(pvlib.solarposition.equation_of_time_spencer71(doy))
     offset_h = np.asarray(hours_solar, dtype=float) - lon_deg / 15.0 - eot_min / 60.0
@@ -143,7 +155,9 @@ def sun_vectors(elevation_deg: np.ndarray, azimuth_deg: np.ndarray, convergence_
     return np.column_stack([np.cos(e) * np.sin(bearing), np.cos(e) * np.cos(bearing), np.sin(e)])
 
 
-def sun_path(lon_deg: float, lat_deg: float, config: SunConfig, epsg: int | None = None) -> SunPath:
+def sun_path(
+    lon_deg: float, lat_deg: float, config: SunConfig, epsg: int | None = None, cache: bool = True
+) -> SunPath:
     """The sun over the configured hours at (λ, φ) (see the module docstring).
 
     Parameters
@@ -155,10 +169,38 @@ def sun_path(lon_deg: float, lat_deg: float, config: SunConfig, epsg: int | None
     epsg
         Projected CRS of the local frame; default the UTM zone of the point, as
         :meth:`~greenscapes.geo.LocalFrame.for_lonlat` chooses it.
+    cache
+        Read the arrays from the on-disk cache when a path of the same inputs is stored there,
+        else compute and store them (module docstring).
     """
     if not (-180.0 <= lon_deg <= 180.0 and -90.0 < lat_deg < 90.0):
         raise ConfigError(f"site position ({lon_deg}, {lat_deg}) is not a longitude/latitude in degrees")
     date = config.resolved_date(lat_deg)
+    epsg = epsg if epsg is not None else utm_epsg(lon_deg, lat_deg)
+    entry = entry_path(_path_key(lon_deg, lat_deg, config, epsg)) if cache else None
+    arrays = None if entry is None else load_arrays(entry)
+    names = ("hours", "elevation_deg", "azimuth_deg", "vectors", "convergence_deg", "dropped_hours")
+    if arrays is None or any(n not in arrays for n in names):
+        arrays = dict(zip(names, _compute(lon_deg, lat_deg, date, config, epsg), strict=True))
+        if entry is not None:
+            save_arrays(entry, arrays)
+    return SunPath(
+        date=date,
+        hours=arrays["hours"],
+        elevation_deg=arrays["elevation_deg"],
+        azimuth_deg=arrays["azimuth_deg"],
+        vectors=arrays["vectors"],
+        convergence_deg=float(arrays["convergence_deg"]),
+        dropped_hours=tuple(float(h) for h in arrays["dropped_hours"]),
+    )
+
+
+def _compute(
+    lon_deg: float, lat_deg: float, date: dt.date, config: SunConfig, epsg: int
+) -> tuple[np.ndarray, ...]:
+    """Kept hours, elevations, azimuths, vectors, the convergence (0-d) and the dropped hours."""
+    import pvlib
+
     hours = np.asarray(config.hours_solar, dtype=float)
     position = pvlib.solarposition.get_solarposition(
         utc_of_solar_time(date, hours, lon_deg), lat_deg, lon_deg
@@ -166,17 +208,19 @@ def sun_path(lon_deg: float, lat_deg: float, config: SunConfig, epsg: int | None
     elevation = position["apparent_elevation"].to_numpy(dtype=float)
     azimuth = position["azimuth"].to_numpy(dtype=float)
     keep = elevation >= config.min_elevation_deg
-    gamma = meridian_convergence_deg(
-        lon_deg, lat_deg, epsg if epsg is not None else utm_epsg(lon_deg, lat_deg)
-    )
-    return SunPath(
-        date=date,
-        hours=hours[keep],
-        elevation_deg=elevation[keep],
-        azimuth_deg=azimuth[keep],
-        vectors=sun_vectors(elevation[keep], azimuth[keep], gamma),
-        convergence_deg=gamma,
-        dropped_hours=tuple(float(h) for h in hours[~keep]),
+    gamma = meridian_convergence_deg(lon_deg, lat_deg, epsg)
+    vectors = sun_vectors(elevation[keep], azimuth[keep], gamma)
+    return hours[keep], elevation[keep], azimuth[keep], vectors, np.array(gamma), hours[~keep]
+
+
+def _path_key(lon_deg: float, lat_deg: float, config: SunConfig, epsg: int) -> Key:
+    """Everything the arrays of :func:`sun_path` depend on (the date follows from the config)."""
+    return (
+        Key("sun_path")
+        .sources(__file__)
+        .value("versions", package_versions(("pvlib", "pandas", "numpy", "pyproj")))
+        .value("position", [float(lon_deg), float(lat_deg), int(epsg)])
+        .value("config", dataclasses.asdict(config))
     )
 
 
