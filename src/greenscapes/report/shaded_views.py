@@ -58,34 +58,46 @@ def shaded_view(
     t = buffers[f"{prefix}_distance_m"].ravel()
     d = np.asarray(directions, dtype=float).reshape(-1, 3)
     hit = np.isfinite(t) & (cls != SKY)
-    p = np.asarray(origin_m, dtype=float) + np.where(hit, t, 0.0)[:, None] * d
-    normal = np.zeros_like(d)
-    normal[:, 2] = 1.0
-    base = np.tile(GROUND_RGB, (len(d), 1))
-    veg = hit & (cls == VEGETATION)
-    i = inst[veg]
-    trunk = p[veg, 2] < geom.trunk_top_m[i]
-    crown_n = (p[veg] - geom.crown_centre_m[i]) / geom.crown_axes_m[i] ** 2
-    radial = p[veg] - geom.crown_centre_m[i]
-    radial[:, 2] = 0.0
-    normal[veg] = np.where(trunk[:, None], radial, crown_n)
-    base[veg] = np.where(trunk[:, None], TRUNK_RGB, np.asarray(foliage_rgb, dtype=float)[i])
-    bld = hit & (cls == BUILDING)
-    wall = p[bld, 2] < geom.building_height_m[inst[bld]] - ROOF_TOL_M
-    facing = -d[bld]
-    facing[:, 2] = 0.0
-    normal[bld] = np.where(wall[:, None], facing, [0.0, 0.0, 1.0])
-    base[bld] = BUILDING_RGB
-    length = np.linalg.norm(normal, axis=1, keepdims=True)
-    normal = np.divide(normal, length, out=np.tile([0.0, 0.0, 1.0], (len(d), 1)), where=length > 0)
-    light = AMBIENT + (1.0 - AMBIENT) * np.clip(normal @ np.asarray(sun_vector, dtype=float), 0.0, None)
-    elevation = np.clip(d[:, 2], 0.0, 1.0)[:, None]
-    sky = (1.0 - elevation) * HORIZON_RGB + elevation * ZENITH_RGB
-    haze = 1.0 - np.exp(-np.where(hit, t, 0.0) / HAZE_M)[:, None]
-    surface = (1.0 - haze) * base * light[:, None] + haze * HORIZON_RGB
-    colour = np.where(hit[:, None], surface, sky)
+    through = np.zeros(len(d), dtype=bool)
     if f"{prefix}_transmittance" in buffers:
         trans = np.nan_to_num(buffers[f"{prefix}_transmittance"].ravel(), nan=1.0)
         through = (cls == VEGETATION) & (trans > 0.0)
-        colour[through] = trans[through, None] * sky[through] + (1.0 - trans[through, None]) * colour[through]
+    colour = np.empty((len(d), 3))
+    # the sky where a ray escapes or shows through the crowns
+    open_sky = ~hit | through
+    elevation = np.clip(d[open_sky, 2], 0.0, 1.0)[:, None]
+    sky = (1.0 - elevation) * HORIZON_RGB + elevation * ZENITH_RGB
+    colour[open_sky] = sky
+    # the surfaces, computed on the hit rays only
+    dh, th, ch, ih = d[hit], t[hit], cls[hit], inst[hit]
+    p = np.asarray(origin_m, dtype=float) + th[:, None] * dh
+    normal = np.zeros_like(dh)
+    normal[:, 2] = 1.0
+    base = np.empty_like(dh)
+    base[:] = GROUND_RGB
+    veg = ch == VEGETATION
+    i = ih[veg]
+    pv = p[veg]
+    trunk = pv[:, 2] < geom.trunk_top_m[i]
+    rel = pv - geom.crown_centre_m[i]
+    crown_n = rel / geom.crown_axes_m[i] ** 2
+    rel[:, 2] = 0.0
+    normal[veg] = np.where(trunk[:, None], rel, crown_n)
+    base[veg] = np.where(trunk[:, None], TRUNK_RGB, np.asarray(foliage_rgb, dtype=float)[i])
+    bld = ch == BUILDING
+    wall = p[bld, 2] < geom.building_height_m[ih[bld]] - ROOF_TOL_M
+    facing = -dh[bld]
+    facing[:, 2] = 0.0
+    normal[bld] = np.where(wall[:, None], facing, [0.0, 0.0, 1.0])
+    base[bld] = BUILDING_RGB
+    length = np.sqrt(np.einsum("ij,ij->i", normal, normal))[:, None]
+    up = np.zeros_like(normal)
+    up[:, 2] = 1.0
+    normal = np.divide(normal, length, out=up, where=length > 0)
+    light = AMBIENT + (1.0 - AMBIENT) * np.clip(normal @ np.asarray(sun_vector, dtype=float), 0.0, None)
+    haze = 1.0 - np.exp(-th / HAZE_M)[:, None]
+    colour[hit] = (1.0 - haze) * base * light[:, None] + haze * HORIZON_RGB
+    if through.any():
+        tr = trans[through, None]
+        colour[through] = tr * sky[through[open_sky]] + (1.0 - tr) * colour[through]
     return np.clip(colour, 0, 255).astype(np.uint8).reshape(*shape, 3)
