@@ -17,7 +17,6 @@ import time
 from pathlib import Path
 
 from greenscapes.config import SiteConfig
-from greenscapes.layout.context import build_context
 from greenscapes.layout.extract import extract_instances
 from greenscapes.layout.procedural import propose
 from greenscapes.layout.styles import load_styles
@@ -48,7 +47,7 @@ def main() -> None:
         }
         for _ in range(args.repeat):
             t = [time.perf_counter()]
-            ctx = build_context(loaded.site, loaded.masks)
+            ctx = loaded.context()
             t.append(time.perf_counter())
             proposal = propose(ctx, conditioning_image(loaded.masks), load_styles()[name], 0)
             t.append(time.perf_counter())

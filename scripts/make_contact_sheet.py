@@ -13,7 +13,6 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from greenscapes.config import SiteConfig
-from greenscapes.layout.context import build_context
 from greenscapes.layout.procedural import propose
 from greenscapes.layout.styles import load_styles
 from greenscapes.pipeline import load_site
@@ -36,7 +35,7 @@ def main() -> None:
     rows: list[list[tuple[str, Image.Image]]] = []
     for lot, title in SITES:
         loaded = load_site(HELSINKI, lot, SiteConfig())
-        ctx = build_context(loaded.site, loaded.masks)
+        ctx = loaded.context()
         base = conditioning_image(loaded.masks)
         r, c = np.nonzero(loaded.masks.lot)
         pad = int(0.08 * max(np.ptp(r), np.ptp(c)))

@@ -21,6 +21,20 @@ def test_utm_zone_of_known_places(lon: float, lat: float, epsg: int) -> None:
     assert utm_epsg(lon, lat) == epsg
 
 
+def test_utm_zone_is_the_one_proj_lists_for_the_point() -> None:
+    """The computed zone is among the UTM CRSs whose area of use holds the point (PROJ's database),
+    on zone edges and the equator too."""
+    from pyproj.aoi import AreaOfInterest
+    from pyproj.database import query_utm_crs_info
+
+    for lon in (-180.0, -179.9, -6.0, -0.01, 0.0, 2.99, 3.0, 24.94, 179.99, 180.0):
+        for lat in (-79.9, -33.87, -0.01, 0.0, 43.73, 60.17, 83.9):
+            infos = query_utm_crs_info(
+                datum_name="WGS 84", area_of_interest=AreaOfInterest(lon, lat, lon, lat)
+            )
+            assert utm_epsg(lon, lat) in {int(i.code) for i in infos}, (lon, lat)
+
+
 def test_local_frame_origin_and_round_trip() -> None:
     frame = LocalFrame.for_lonlat(24.94, 60.17)
     lon, lat = np.array([24.94, 24.95, 24.94]), np.array([60.17, 60.17, 60.171])
@@ -65,3 +79,19 @@ def test_default_resolution_fits_longer_side() -> None:
     res = default_resolution_m(bounds, 1024)
     grid = Grid.covering(bounds, res)
     assert max(grid.shape) <= 1024 and max(grid.shape) >= 1020
+
+
+def test_grid_lookup_at_pixel_edges_and_outside() -> None:
+    """A point on a pixel edge belongs to the pixel after the edge (as pixel_index says), in world
+    and pixel coordinates alike; points off the raster or not finite give ``outside``."""
+    grid = Grid.covering((0.0, 0.0, 4.0, 3.0), 1.0)  # 4 × 3 px, top-left corner (0, 3)
+    raster = np.arange(12).reshape(3, 4)
+    # x = 1 is the edge between columns 0 and 1; y = 2 the edge between rows 0 and 1
+    xy = np.array([[1.0, 2.5], [0.5, 2.0], [0.999, 2.5], [3.999, 0.001], [4.0, 1.5], [-0.1, 1.0],
+                   [np.nan, 1.0], [np.inf, 0.0]])  # fmt: skip
+    got = grid.lookup(raster, xy, outside=-1)
+    assert got.tolist() == [1, 4, 0, 11, -1, -1, -1, -1]
+    assert np.array_equal(grid.lookup_px(raster, grid.world_to_pixel(xy), outside=-1), got)
+    rows, cols = grid.pixel_index(xy[:4])
+    assert np.array_equal(raster[rows, cols], got[:4])
+    assert grid.lookup(raster.astype(bool), np.zeros((0, 2))).shape == (0,)

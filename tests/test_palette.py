@@ -15,4 +15,4 @@ def test_every_pair_of_palette_colours_is_far_apart_in_cielab() -> None:
 
 
 def test_palette_covers_regions_and_canopy() -> None:
-    assert set(REGION_CLASSES) | {"large_tree", "small_tree", "shrub"} == set(PALETTE_RGB)
+    assert set(REGION_CLASSES) | {"existing_tree", "large_tree", "small_tree", "shrub"} == set(PALETTE_RGB)

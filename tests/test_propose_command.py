@@ -20,6 +20,7 @@ OUTPUTS = {
     "viewpoints.geojson",
     "proposal.json",
     "site.png",
+    "site_map.png",
     "site.json",
     "manifest.json",
     "layout.geojson",

@@ -61,7 +61,7 @@ def synthetic_masks(
     exclusion = ~lot | np.isin(classes, [CLASS_ID[c] for c in EXCLUDED_CLASSES])
     planting = editable & (distance_transform_edt(~exclusion, sampling=res_m) > setback_m)
     paths = classes == CLASS_ID["path"]
-    return Masks(grid, classes, lot, editable, planting, exclusion, paths)
+    return Masks(grid, classes, lot, editable, planting, exclusion, paths, np.zeros_like(lot))
 
 
 @st.composite

@@ -13,7 +13,6 @@ from shapely.geometry import shape
 
 from greenscapes.cli import main
 from greenscapes.config import SiteConfig
-from greenscapes.layout.context import build_context
 from greenscapes.layout.extract import extract_instances
 from greenscapes.layout.procedural import propose
 from greenscapes.layout.repair import RepairField, repair, violations
@@ -28,7 +27,7 @@ def test_no_infeasible_instance_after_repair(path: Path) -> None:
     loaded = load_site(path, None, SiteConfig())
     masks = loaded.masks
     ctx, base, field = (
-        build_context(loaded.site, masks),
+        loaded.context(),
         conditioning_image(masks),
         RepairField.from_masks(masks),
     )

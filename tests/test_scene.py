@@ -117,15 +117,17 @@ def test_inventory_csv_and_geojson(demo: LoadedSite, tmp_path: Path) -> None:
 
 
 def test_layout_geojson_round_trip(static: StaticScene, tmp_path: Path) -> None:
-    """A scene written as layout.geojson reads back with the same species, positions and sizes."""
+    """A scene written as layout.geojson reads back with the same species, positions, sizes and
+    standing-tree flags."""
     from greenscapes.export.geojson import layout_features, write_feature_collection
-    from greenscapes.layout.from_layout import read_layout
+    from greenscapes.layout.from_layout import layout_scene, read_layout_file
 
     xy, radius, cls = _instances(40, seed=3)
-    scene = build_scene(xy, radius, cls, static, seed=4)
+    scene = build_scene(xy, radius, cls, static, seed=4, existing=np.arange(40) % 7 == 0)
     path = tmp_path / "layout.geojson"
     write_feature_collection(path, layout_features(scene))
-    back = read_layout(path, static)
+    back = layout_scene(read_layout_file(path), static)
+    assert np.array_equal(back.existing, scene.existing) and back.existing.sum() == 6
     assert np.array_equal(back.species, scene.species)
     assert np.allclose(back.xy_m, scene.xy_m, atol=0.02)
     assert np.allclose(back.z[:, :3], scene.z[:, :3], atol=2e-3)

@@ -32,6 +32,7 @@ SITE_JSON_KEYS = {
 }
 OUTPUTS = {
     "site.png",
+    "site_map.png",
     "site.json",
     "site.geojson",
     "masks.tif",
@@ -104,13 +105,15 @@ def test_same_input_gives_identical_files(demo_out: Path, tmp_path: Path) -> Non
         assert np.array_equal(a.read(), b.read())
 
 
-def test_rerun_into_the_same_folder(tmp_path: Path) -> None:
+def test_rerun_into_the_same_folder_replaces_it_whole(tmp_path: Path) -> None:
+    """A previous run of the same command is replaced as one folder: nothing of it is merged."""
     out = tmp_path / "o"
     assert main(["site", "--out", str(out), "-q"]) == 0
     (out / "notes.txt").write_text("mine")
     assert main(["site", "--out", str(out), "-q", "--resolution", "1"]) == 0
     assert json.loads((out / "site.json").read_text())["resolution_m"] == 1.0
-    assert (out / "notes.txt").read_text() == "mine"
+    assert not (out / "notes.txt").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]  # no staging or old folder left
     assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
 
 

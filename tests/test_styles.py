@@ -8,7 +8,7 @@ from scipy.optimize import linear_sum_assignment
 
 from greenscapes.config import SiteConfig
 from greenscapes.errors import ConfigError
-from greenscapes.layout.context import SiteContext, build_context
+from greenscapes.layout.context import SiteContext
 from greenscapes.layout.extract import extract_instances
 from greenscapes.layout.instances import Instances
 from greenscapes.layout.procedural import propose
@@ -27,7 +27,7 @@ SITES = {"demo": (None, None), "kaisaniemi": (HELSINKI, "relation/6627217")}
 def site(request: pytest.FixtureRequest) -> tuple[LoadedSite, SiteContext, np.ndarray]:
     path, lot = SITES[request.param]
     loaded = load_site(path, lot, SiteConfig())
-    return loaded, build_context(loaded.site, loaded.masks), conditioning_image(loaded.masks)
+    return loaded, loaded.context(), conditioning_image(loaded.masks)
 
 
 def test_seventeen_templates_and_the_annotation_template() -> None:
@@ -85,8 +85,7 @@ def test_every_style_plants_on_grass_only(
     proposal = propose(ctx, base, load_styles()[name], seed=3)
     truth = proposal.truth
     assert len(truth) >= 3  # parkland on a 1 ha park holds about three trees
-    cols, rows = np.floor(truth.uv_px).astype(int).T
-    assert loaded.masks.planting[rows, cols].all()
+    assert loaded.masks.grid.lookup_px(loaded.masks.planting, truth.uv_px, False).all()
     changed = np.any(proposal.image != base, axis=2)
     assert not (changed & ~loaded.masks.editable).any()  # painted on grass only
     canopy = {PALETTE_RGB[c] for c in PLANT_CLASSES}

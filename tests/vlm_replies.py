@@ -14,7 +14,6 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from greenscapes.config import SiteConfig
-from greenscapes.layout.context import build_context
 from greenscapes.layout.styles import resolve_style
 from greenscapes.layout.viewpoints import choose_viewpoints
 from greenscapes.layout.vlm import Candidate, OfflineProposer, ProposalInputs
@@ -78,7 +77,7 @@ def recorded() -> Recorded:
     masks = loaded.masks
     base = conditioning_image(masks)
     style = resolve_style(PROMPT).style
-    inputs = ProposalInputs(masks, base, build_context(loaded.site, masks), style)
+    inputs = ProposalInputs(masks, base, loaded.context(), style)
     offline = OfflineProposer().propose(inputs, 0)
     rows, cols = masks.grid.shape
     fixed = ~masks.editable

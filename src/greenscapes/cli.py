@@ -8,14 +8,23 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from greenscapes import __version__
-from greenscapes.config import SiteConfig
-from greenscapes.errors import ConfigError, GreenscapesError
+# One BLAS thread unless the user says otherwise, set before NumPy loads: the results are then the
+# same on every machine and worker count (OpenBLAS's threaded reductions change the last digits of
+# the acoustic solve), and threaded OpenBLAS stalls when other processes hold the cores (one dot
+# product over the demo's 118k voxels: 8 ms with default threads, 31 µs with one, measured under
+# load). The hot loops are single-threaded numba kernels, so nothing is lost.
+for _variable in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
+
+from greenscapes import __version__  # noqa: E402
+from greenscapes.config import EXISTING_TREE_MODES, SiteConfig  # noqa: E402
+from greenscapes.errors import ConfigError, GreenscapesError  # noqa: E402
 
 EXIT_USAGE = 2
 
@@ -54,6 +63,29 @@ def _count(name: str):
     return parse
 
 
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed must be a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"--seed must be >= 0, got {text!r}")
+    return value
+
+
+def _factor(name: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(value) or value <= 0:
+            raise argparse.ArgumentTypeError(f"{name} must be a positive factor, got {text!r}")
+        return value
+
+    return parse
+
+
 def _non_negative(text: str) -> float:
     try:
         value = float(text)
@@ -70,10 +102,26 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"greenscapes {__version__}")
     common = _Parser(add_help=False)
     common.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    writes = _Parser(add_help=False)
+    writes.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a non-empty --out folder (a previous run of the same command is replaced anyway)",
+    )
+    existing = _Parser(add_help=False)
+    existing.add_argument(
+        "--existing",
+        choices=EXISTING_TREE_MODES,
+        default="keep",
+        help="the lot's mapped trees and tree rows: keep them standing (drawn, scored, never planted "
+        "over), remove them, or ignore the mapping (default: %(default)s)",
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     site = sub.add_parser(
-        "site", parents=[common], help="read a site and write its masks and conditioning image"
+        "site",
+        parents=[common, writes, existing],
+        help="read a site and write its masks and conditioning image",
     )
     site.add_argument(
         "file", nargs="?", type=Path, help="OSM XML (.osm/.bz2/.gz), PBF or GeoJSON; default: the demo site"
@@ -96,7 +144,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="context kept around the lot [m] (default: %(default)s)",
     )
     propose = sub.add_parser(
-        "propose", parents=[common], help="propose a layout for a prompt and extract its instances"
+        "propose",
+        parents=[common, writes, existing],
+        help="propose a layout for a prompt and extract its instances",
     )
     propose.add_argument(
         "file", nargs="?", type=Path, help="OSM or GeoJSON site file; default: the demo site"
@@ -118,9 +168,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="start from what grows: 'existing' (the site's mapped trees) or a tree inventory "
         "(GeoJSON / CSV)",
     )
-    propose.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
-    propose.add_argument("--density", type=float, help="density factor over the style's own (e.g. 1.5)")
-    propose.add_argument("--spacing", type=float, help="in-row spacing of tree rows and grids [m]")
+    propose.add_argument("--seed", type=_seed, default=0, help="random seed, >= 0 (default: %(default)s)")
+    propose.add_argument(
+        "--density", type=_factor("--density"), help="density factor over the style's own (e.g. 1.5)"
+    )
+    propose.add_argument(
+        "--spacing", type=_positive("--spacing"), help="in-row spacing of tree rows and grids [m]"
+    )
     propose.add_argument("--mix", help="class mix, e.g. large_tree=0.5,small_tree=0.3,shrub=0.2")
     propose.add_argument("--out", type=Path, required=True, help="output folder")
     propose.add_argument("--resolution", type=_positive("--resolution"), help="metres per pixel")
@@ -157,15 +211,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     evaluate = sub.add_parser(
         "evaluate",
-        parents=[common],
+        parents=[common, writes],
         help="score a layout: views, sky view factor, skyline, shade, acoustics, biomass",
     )
     evaluate.add_argument("layout", type=Path, help="layout.geojson from 'greenscapes propose'")
-    evaluate.add_argument("--site", type=Path, help="the site's OSM or GeoJSON file; default: the demo site")
-    evaluate.add_argument("--lot", help="as for 'greenscapes site'")
+    evaluate.add_argument(
+        "--site",
+        type=Path,
+        help="the site's OSM or GeoJSON file: needed when the layout records none; else checked "
+        "against the recorded one",
+    )
+    evaluate.add_argument("--lot", help="as for 'greenscapes site' (checked against the layout's)")
     evaluate.add_argument("--out", type=Path, required=True, help="output folder")
     evaluate.add_argument(
-        "--margin", type=_non_negative, default=SiteConfig().margin_m, help="context kept [m]"
+        "--margin", type=_non_negative, help="context kept [m] (default: the layout's, else 50)"
     )
     evaluate.add_argument(
         "--skyline-target",
@@ -183,11 +242,11 @@ def build_parser() -> argparse.ArgumentParser:
     species.add_argument("--json", action="store_true", help="print the library as JSON")
     species_sub = species.add_subparsers(dest="species_command", parser_class=_Parser)
     show = species_sub.add_parser(
-        "show", parents=[common], help="write one species' mesh, picture, descriptors"
+        "show", parents=[common, writes], help="write one species' mesh, picture, descriptors"
     )
     show.add_argument("name", help="scientific or common name, e.g. 'Tilia cordata'")
     show.add_argument("--out", type=Path, required=True, help="output folder")
-    show.add_argument("--seed", type=int, default=0, help="mesh seed (default: %(default)s)")
+    show.add_argument("--seed", type=_seed, default=0, help="mesh seed (default: %(default)s)")
     return parser
 
 
@@ -292,10 +351,12 @@ def _print_site_summary(summary: dict[str, Any]) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from greenscapes import pipeline
+    from greenscapes.progress import Progress
 
+    progress = Progress(enabled=not args.quiet)
     if args.command == "site":
-        config = SiteConfig(margin_m=args.margin, resolution_m=args.resolution)
-        summary = pipeline.run_site(args.file, args.lot, args.out, config)
+        config = SiteConfig(margin_m=args.margin, resolution_m=args.resolution, existing_trees=args.existing)
+        summary = pipeline.run_site(args.file, args.lot, args.out, config, args.overwrite, progress)
         if not args.quiet:
             _print_site_summary(summary)
             print(f"wrote {args.out}")
@@ -328,8 +389,10 @@ def _run(args: argparse.Namespace) -> int:
             proposals=args.proposals,
             vlm=vlm,
         )
-        config = SiteConfig(margin_m=args.margin, resolution_m=args.resolution)
-        records = pipeline.run_propose(args.file, args.lot, request, args.out, config)
+        config = SiteConfig(margin_m=args.margin, resolution_m=args.resolution, existing_trees=args.existing)
+        records = pipeline.run_propose(
+            args.file, args.lot, request, args.out, config, overwrite=args.overwrite, progress=progress
+        )
         if not args.quiet:
             for i, record in enumerate(records, start=1):
                 _print_proposal(record, f"proposal {i}: " if len(records) > 1 else "")
@@ -337,11 +400,15 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "evaluate":
         evaluation = pipeline.EvaluateRequest(
-            args.layout, args.skyline_target, _point("--source", args.source), args.date
+            args.layout,
+            site=args.site,
+            lot=args.lot,
+            margin_m=args.margin,
+            skyline_target=args.skyline_target,
+            source_m=_point("--source", args.source),
+            date=args.date,
         )
-        metrics = pipeline.run_evaluate(
-            evaluation, args.site, args.lot, args.out, SiteConfig(margin_m=args.margin)
-        )
+        metrics = pipeline.run_evaluate(evaluation, args.out, args.overwrite, progress)
         if not args.quiet:
             _print_metrics(metrics)
             print(f"wrote {args.out}")
@@ -354,7 +421,7 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "species":
         if args.species_command == "show":
-            record = pipeline.run_species_show(args.name, args.out, seed=args.seed)
+            record = pipeline.run_species_show(args.name, args.out, seed=args.seed, overwrite=args.overwrite)
             if not args.quiet:
                 keys = ("species", "triangles", "s_rand", "d_n", "hit_fraction")
                 print(

@@ -9,6 +9,13 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Literal
+
+#: What a design does with the lot's mapped trees (``natural=tree`` nodes and ``tree_row`` ways):
+#: ``keep`` them standing (drawn, scored, never planted over), ``remove`` them (drawn on the site
+#: pictures as mapped, left out of the scene, their ground plantable), or ``ignore`` the mapping.
+ExistingTrees = Literal["keep", "remove", "ignore"]
+EXISTING_TREE_MODES: tuple[str, ...] = ("keep", "remove", "ignore")
 
 #: Setback [m] of a tree centre from each region class (distance from the pixel centre to the
 #: nearest pixel of that class). Trunks stay >= 1 m from path edges; crowns need clearance from
@@ -45,6 +52,9 @@ class SiteConfig:
         Distance [m] a planting centre keeps from each excluded class (see ``DEFAULT_SETBACKS_M``).
     lot_edge_setback_m
         Distance [m] a planting centre keeps from the lot boundary.
+    existing_trees
+        The lot's mapped trees: ``keep`` (default; a designer never plants on a standing tree),
+        ``remove`` or ``ignore`` (see :data:`ExistingTrees`).
     """
 
     margin_m: float = 50.0
@@ -52,3 +62,4 @@ class SiteConfig:
     resolution_m: float | None = None
     setbacks_m: Mapping[str, float] = field(default_factory=lambda: DEFAULT_SETBACKS_M)
     lot_edge_setback_m: float = 1.0
+    existing_trees: ExistingTrees = "keep"

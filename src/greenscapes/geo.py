@@ -9,14 +9,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import pyproj
 import shapely
 from affine import Affine
-from pyproj.aoi import AreaOfInterest
-from pyproj.database import query_utm_crs_info
 from shapely.geometry.base import BaseGeometry
 
 pyproj.network.set_network_enabled(False)
@@ -25,18 +23,11 @@ G = TypeVar("G", bound=BaseGeometry)
 
 
 def utm_epsg(lon_deg: float, lat_deg: float) -> int:
-    """EPSG code of the WGS 84 UTM zone that contains (lon, lat)."""
-    infos = query_utm_crs_info(
-        datum_name="WGS 84",
-        area_of_interest=AreaOfInterest(lon_deg, lat_deg, lon_deg, lat_deg),
-    )
-    # The query may return neighbouring zones that touch the point; the zone number decides.
+    """EPSG code of the WGS 84 UTM zone that contains (lon, lat): 326zz north of the equator
+    (φ ≥ 0), 327zz south of it, zone zz = ⌊(λ + 180°)/6°⌋ + 1 (60 at λ = 180°), the regular zones
+    (EPSG's areas of use for these CRSs; computed, as a query of PROJ's database takes 60 ms)."""
     zone = min(int((lon_deg + 180.0) // 6.0) + 1, 60)
-    hemi = "N" if lat_deg >= 0 else "S"
-    for info in infos:
-        if info.name.endswith(f"zone {zone}{hemi}"):
-            return int(info.code)
-    return int(infos[0].code)
+    return (32600 if lat_deg >= 0 else 32700) + zone
 
 
 @dataclass(frozen=True, slots=True)
@@ -157,8 +148,32 @@ class Grid:
         A point within 1e-9 px of a pixel edge goes to the pixel after the edge; this absorbs
         the rounding of ``a·x + c`` for points exactly on an edge.
         """
-        uv = self.world_to_pixel(xy_m) + _EDGE_TOLERANCE_PX
+        return self.pixel_index_px(self.world_to_pixel(xy_m))
+
+    def pixel_index_px(self, uv_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) of the pixels containing continuous pixel coordinates (u, v), with the edge
+        rule of :meth:`pixel_index`."""
+        uv = np.asarray(uv_px, dtype=float).reshape(-1, 2) + _EDGE_TOLERANCE_PX
         return np.floor(uv[:, 1]).astype(np.int64), np.floor(uv[:, 0]).astype(np.int64)
+
+    def lookup(self, raster: np.ndarray, xy_m: np.ndarray, outside: Any = 0) -> np.ndarray:
+        """(n,) the values of ``raster`` (shape :attr:`shape`) at the pixels containing the points
+        (:meth:`pixel_index`), ``outside`` for points off the raster or not finite."""
+        xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
+        finite = np.isfinite(xy).all(axis=1)
+        uv = self.world_to_pixel(np.where(finite[:, None], np.clip(xy, -1e12, 1e12), 0.0))
+        uv[~finite] = np.nan
+        return self.lookup_px(raster, uv, outside)
+
+    def lookup_px(self, raster: np.ndarray, uv_px: np.ndarray, outside: Any = 0) -> np.ndarray:
+        """:meth:`lookup` at continuous pixel coordinates (u, v)."""
+        uv = np.asarray(uv_px, dtype=float).reshape(-1, 2)
+        finite = np.isfinite(uv).all(axis=1)
+        rows, cols = self.pixel_index_px(np.where(finite[:, None], np.clip(uv, -1e12, 1e12), -1.0))
+        inside = finite & (rows >= 0) & (rows < self.height_px) & (cols >= 0) & (cols < self.width_px)
+        out = np.full(len(uv), outside, dtype=raster.dtype)
+        out[inside] = raster[rows[inside], cols[inside]]
+        return out
 
 
 def default_resolution_m(bounds_m: tuple[float, float, float, float], max_size_px: int) -> float:

@@ -20,10 +20,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from greenscapes.layout.viewpoints import Viewpoints
 from greenscapes.plants.species import PLANT_CLASSES, SpeciesLibrary, crown_ellipsoid
 from greenscapes.site.raster import Masks
 from greenscapes.site.site import Site
+from greenscapes.viewpoint import Viewpoints
 
 #: Bounds of the scale multipliers relative to a species' mature median size.
 MIN_SCALE, MAX_SCALE = 0.3, 1.6
@@ -58,6 +58,9 @@ class Scene:
         (n, 2) multipliers (s_xy, s_z).
     static
         The shared site, masks, viewpoints and library.
+    existing
+        (n,) bool: a mapped tree kept standing: scored with the rest, never moved or refined
+        (all False when not given).
     """
 
     xy_m: np.ndarray
@@ -66,6 +69,11 @@ class Scene:
     z0: np.ndarray
     scale: np.ndarray
     static: StaticScene
+    existing: np.ndarray = None  # type: ignore[assignment]  # set in __post_init__
+
+    def __post_init__(self) -> None:
+        flag = np.zeros(len(self.cls), dtype=bool) if self.existing is None else self.existing
+        object.__setattr__(self, "existing", np.asarray(flag, dtype=bool).reshape(len(self.cls)))
 
     def __len__(self) -> int:
         return len(self.cls)
@@ -115,6 +123,7 @@ def build_scene(
     static: StaticScene,
     seed: int,
     species: np.ndarray | None = None,
+    existing: np.ndarray | None = None,
 ) -> Scene:
     """A scene from instance positions, crown radii and classes (see the module docstring).
 
@@ -128,6 +137,8 @@ def build_scene(
         Seeds the species draw.
     species
         (n,) species indices to use instead of drawing (−1 entries are drawn).
+    existing
+        (n,) bool, the mapped trees kept standing (see :class:`Scene`).
     """
     lib = static.library
     cls = np.asarray(cls, dtype=np.int64)
@@ -144,4 +155,5 @@ def build_scene(
         z0=z0,
         scale=np.column_stack([s, s]),
         static=static,
+        existing=np.zeros(len(cls), dtype=bool) if existing is None else existing,
     )

@@ -25,9 +25,12 @@ def feature(geom_lonlat: BaseGeometry, properties: dict[str, Any]) -> dict[str, 
     return {"type": "Feature", "properties": properties, "geometry": mapping(geom)}
 
 
-def write_feature_collection(path: Path, features: list[dict[str, Any]]) -> None:
-    """Write a FeatureCollection."""
-    write_json(path, {"type": "FeatureCollection", "features": features})
+def write_feature_collection(
+    path: Path, features: list[dict[str, Any]], members: dict[str, Any] | None = None
+) -> None:
+    """Write a FeatureCollection, with optional foreign ``members`` (RFC 7946 §6.1) before the
+    features."""
+    write_json(path, {"type": "FeatureCollection", **(members or {}), "features": features})
 
 
 def site_features(site: Site) -> list[dict[str, Any]]:
@@ -63,9 +66,13 @@ def instance_features(
     ]  # fmt: skip
 
 
+#: ``source`` of a layout point: a mapped tree kept standing, or a plant of the design.
+EXISTING_SOURCE, DESIGN_SOURCE = "existing", "design"
+
+
 def layout_features(scene: Scene) -> list[dict[str, Any]]:
-    """The scene's instances as EPSG:4326 points with class, species, crown radii, height and
-    biomass (``layout.geojson``)."""
+    """The scene's instances as EPSG:4326 points with class, species, crown radii, height,
+    biomass and ``source`` (:data:`EXISTING_SOURCE` or :data:`DESIGN_SOURCE`) (``layout.geojson``)."""
     z = scene.z
     lonlat = scene.static.site.frame.local_to_lonlat(scene.xy_m) if len(scene) else np.zeros((0, 2))
     biomass = biomass_kg(scene)
@@ -80,7 +87,10 @@ def layout_features(scene: Scene) -> list[dict[str, Any]]:
                 "crown_radius_b_m": round(float(zi[1]), 3),
                 "height_m": round(float(zi[2]), 3),
                 "biomass_kg": round(float(b), 1),
+                "source": EXISTING_SOURCE if e else DESIGN_SOURCE,
             },
         )
-        for (lon, lat), c, j, zi, b in zip(lonlat, scene.cls, scene.species, z, biomass, strict=True)
+        for (lon, lat), c, j, zi, b, e in zip(
+            lonlat, scene.cls, scene.species, z, biomass, scene.existing, strict=True
+        )
     ]

@@ -5,19 +5,30 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import platform
+from functools import lru_cache
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
 from greenscapes import __version__
 
-_PACKAGES = ("numpy", "scipy", "shapely", "pyproj", "osmium", "rasterio", "affine", "pillow")
+_PACKAGES = (
+    "numpy", "scipy", "numba", "shapely", "pyproj", "osmium", "rasterio", "affine", "pillow",
+    "scikit-image", "pyamg", "pvlib", "pandas", "trimesh", "embreex", "matplotlib",
+)  # fmt: skip
 
 
 def sha256_file(path: Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
+    """Hex SHA-256 of a file's bytes (remembered per path, size and modification time, since a city
+    extract is hashed for the manifest and for the layout's site record)."""
+    st = path.stat()
+    return _sha256(str(path.resolve()), st.st_size, st.st_mtime_ns)
+
+
+@lru_cache(maxsize=64)
+def _sha256(path: str, size: int, mtime_ns: int) -> str:
     h = hashlib.sha256()
-    with path.open("rb") as fh:
+    with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()

@@ -48,6 +48,9 @@ class SiteContext:
         Distance [m] from each pixel to the nearest non-planting pixel (0 outside).
     planting_area_ha
         Area of the planting mask [ha].
+    standing_xy_m, standing_radius_m
+        (m, 2) centres [m] and (m,) crown radii [m] of the mapped trees kept standing: new crowns
+        keep clear of them.
     """
 
     grid: Grid
@@ -62,23 +65,15 @@ class SiteContext:
     planting_rc: np.ndarray
     depth_m: np.ndarray
     planting_area_ha: float
+    standing_xy_m: np.ndarray
+    standing_radius_m: np.ndarray
 
     def plantable(self, xy_m: np.ndarray) -> np.ndarray:
         """(n,) True where the point's pixel is in the planting mask."""
-        rows, cols = self.grid.pixel_index(xy_m)
-        h, w = self.planting.shape
-        ok = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-        out = np.zeros(len(rows), dtype=bool)
-        out[ok] = self.planting[rows[ok], cols[ok]]
-        return out
+        return self.grid.lookup(self.planting, xy_m, False)
 
     def _editable_at(self, pts: np.ndarray) -> np.ndarray:
-        rows, cols = self.grid.pixel_index(pts.reshape(-1, 2))
-        h, w = self.editable.shape
-        ok = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-        hit = np.zeros(len(rows), dtype=bool)
-        hit[ok] = self.editable[rows[ok], cols[ok]]
-        return hit.reshape(pts.shape[:-1])
+        return self.grid.lookup(self.editable, pts.reshape(-1, 2), False).reshape(pts.shape[:-1])
 
     def crown_on_grass(
         self, xy_m: np.ndarray, radius_m: np.ndarray, steps: int = 4, per_ring: int = 16
@@ -107,12 +102,7 @@ class SiteContext:
 
     def depth_at(self, xy_m: np.ndarray) -> np.ndarray:
         """(n,) distance [m] to the nearest non-planting pixel at each point (0 outside the raster)."""
-        rows, cols = self.grid.pixel_index(xy_m)
-        h, w = self.depth_m.shape
-        ok = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-        out = np.zeros(len(rows))
-        out[ok] = self.depth_m[rows[ok], cols[ok]]
-        return out
+        return self.grid.lookup(self.depth_m, xy_m, 0.0)
 
 
 def _dominant_direction(lines: list[BaseGeometry], period: float) -> float | None:
@@ -130,8 +120,11 @@ def _dominant_direction(lines: list[BaseGeometry], period: float) -> float | Non
     return (math.atan2(s, c) * period / (2 * np.pi)) % period
 
 
-def build_context(site: Site, masks: Masks) -> SiteContext:
-    """Pre-compute the site facts for the style engine."""
+def build_context(
+    site: Site, masks: Masks, standing: tuple[np.ndarray, np.ndarray] | None = None
+) -> SiteContext:
+    """Pre-compute the site facts for the style engine; ``standing`` = ((m, 2) centres [m], (m,)
+    crown radii [m]) of the trees kept standing."""
     rect = shapely.minimum_rotated_rectangle(site.lot)
     ring = shapely.get_coordinates(rect)[:4]
     edges = np.diff(np.vstack([ring, ring[:1]]), axis=0)
@@ -159,4 +152,6 @@ def build_context(site: Site, masks: Masks) -> SiteContext:
         planting_rc=np.argwhere(masks.planting),
         depth_m=distance_transform_edt(masks.planting) * res,
         planting_area_ha=masks.area_m2(masks.planting) / 1e4,
+        standing_xy_m=np.zeros((0, 2)) if standing is None else np.asarray(standing[0], float).reshape(-1, 2),
+        standing_radius_m=np.zeros(0) if standing is None else np.asarray(standing[1], float).reshape(-1),
     )

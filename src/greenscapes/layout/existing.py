@@ -10,6 +10,10 @@ genus, else none (drawn later from the class prior). Class: the species' class; 
 height (≥ 14 m large tree, ≥ 4 m small tree, else shrub — the library's class boundaries) and
 large tree when nothing is known. Crown radius: half the crown diameter, else the species' (or
 class's) mean radius scaled by height / mean height when the height is known.
+
+The trees standing on a lot (:func:`standing_trees`): its ``natural=tree`` nodes, and along each
+``natural=tree_row`` way inside the lot one tree every :data:`TREE_ROW_SPACING_M` where no mapped
+node stands within :data:`ROW_NODE_TOLERANCE_M` (rows are often mapped as a line only).
 """
 
 from __future__ import annotations
@@ -19,15 +23,21 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import shapely
 
 from greenscapes.errors import InputError
 from greenscapes.plants.species import PLANT_CLASSES, SpeciesLibrary
-from greenscapes.site.classes import parse_length_m
+from greenscapes.site.classes import TREE_ROW, parse_length_m
 from greenscapes.site.geojson import read_geojson
 from greenscapes.site.site import ExistingTree, Site
 
 LARGE_TREE_MIN_HEIGHT_M = 14.0
 SMALL_TREE_MIN_HEIGHT_M = 4.0
+#: Spacing [m] of the trees of a tree row mapped as a line: 8 m, the middle of the 6–10 m in-row
+#: spacing of avenue plantings (FLL street-tree guidance), about one mature crown diameter.
+TREE_ROW_SPACING_M = 8.0
+#: A row tree is taken as already mapped when a ``natural=tree`` node stands this close [m].
+ROW_NODE_TOLERANCE_M = 3.0
 
 
 @dataclass(frozen=True)
@@ -39,6 +49,14 @@ class ExistingInstances:
     cls: np.ndarray
     species: np.ndarray
     source: str
+
+    def __len__(self) -> int:
+        return len(self.cls)
+
+    def subset(self, index: np.ndarray | list[int]) -> ExistingInstances:
+        """The trees selected by an index or boolean array."""
+        i = np.asarray(index, dtype=np.int64) if not isinstance(index, np.ndarray) else index
+        return ExistingInstances(self.xy_m[i], self.radius_m[i], self.cls[i], self.species[i], self.source)
 
 
 def _species_index(lib: SpeciesLibrary, species: str | None, genus: str | None) -> int:
@@ -122,3 +140,34 @@ def read_inventory(path: Path, site: Site) -> list[ExistingTree]:
         raise InputError(f"{path}: no trees (GeoJSON points, or CSV rows with lon and lat)")
     xy = site.frame.lonlat_to_local(np.array([r[1] for r in rows]), np.array([r[2] for r in rows]))
     return [_record(ref, float(x), float(y), row) for (ref, _, _, row), (x, y) in zip(rows, xy, strict=True)]
+
+
+def _row_trees(site: Site, mapped: list[ExistingTree]) -> list[ExistingTree]:
+    """Trees every :data:`TREE_ROW_SPACING_M` along the lot's tree rows, where none is mapped."""
+    nodes = shapely.points(np.array([[t.x_m, t.y_m] for t in mapped], dtype=float).reshape(-1, 2))
+    out: list[ExistingTree] = []
+    for row in site.regions_of(TREE_ROW):
+        line = shapely.intersection(row.geometry, site.lot)
+        for k, part in enumerate(getattr(line, "geoms", [line])):
+            if part.geom_type != "LineString" or part.length <= 0:
+                continue
+            n = max(1, round(part.length / TREE_ROW_SPACING_M))
+            at = shapely.line_interpolate_point(part, (np.arange(n) + 0.5) * part.length / n)
+            for i, p in enumerate(at):
+                if len(nodes) and float(shapely.distance(p, nodes).min()) <= ROW_NODE_TOLERANCE_M:
+                    continue
+                out.append(ExistingTree(f"{row.ref}#{k}.{i}", p.x, p.y, None, None, None, None))
+    return out
+
+
+def standing_trees(site: Site, lib: SpeciesLibrary) -> ExistingInstances:
+    """The trees standing on the lot: its mapped tree nodes and the trees of its tree rows
+    (module docstring), in the site frame, ``source`` ``"existing:osm"``."""
+    mapped = [t for t in site.trees if site.lot.covers(shapely.Point(t.x_m, t.y_m))]
+    return instances_from_trees(mapped + _row_trees(site, mapped), lib, "existing:osm")
+
+
+def inventory_trees(path: Path, site: Site, lib: SpeciesLibrary) -> ExistingInstances:
+    """The trees of an inventory file that stand on the lot, ``source`` ``"inventory:NAME"``."""
+    inside = [t for t in read_inventory(path, site) if site.lot.covers(shapely.Point(t.x_m, t.y_m))]
+    return instances_from_trees(inside, lib, f"inventory:{path.name}")

@@ -10,7 +10,9 @@ A candidate i (class, centre, crown radius r_i) is accepted when
   hedges whose crowns touch: :data:`MIN_TOUCH` ≤ f < 1), and ‖x_i − x_j‖ ≥ r_i + r_j + c otherwise
   (crowns of different groups do not overlap; c is the layer's extra ``clearance_m``, default 0);
 - and, for layers with ``min_run``, its group (a row) keeps at least that many members.
-- it lies outside every reserved open area (lawns kept free by a style).
+- it lies outside every reserved open area (lawns kept free by a style);
+- and it keeps clear of the crowns of the trees kept standing (``ctx.standing_*``), which enter as
+  accepted instances of their own group: ‖x_i − x_j‖ ≥ r_i + r_j + c.
 
 Neighbour look-ups use a uniform hash grid with cells of twice the largest radius.
 """
@@ -48,6 +50,14 @@ class Placer:
     group: list[int] = field(default_factory=list)
     open_areas: list[tuple[float, float, float]] = field(default_factory=list)
     _cells: dict[tuple[int, int], list[int]] = field(default_factory=lambda: defaultdict(list))
+    n_standing: int = field(init=False, default=0)
+
+    def __post_init__(self) -> None:
+        standing = self.ctx.standing_radius_m
+        self.max_radius_m = max(self.max_radius_m, float(standing.max(initial=0.0)))
+        for (x, y), r in zip(self.ctx.standing_xy_m, standing, strict=True):
+            self.add(float(x), float(y), float(r), cls=-1, group=-1)
+        self.n_standing = len(standing)
 
     def _cell(self, x: float, y: float) -> tuple[int, int]:
         size = 2.0 * self.max_radius_m
@@ -162,12 +172,13 @@ class Placer:
         return removed
 
     def instances(self) -> Instances:
-        """The accepted instances in pixel space."""
-        if not self.cls:
+        """The accepted instances in pixel space (the standing trees left out)."""
+        k = self.n_standing
+        if len(self.cls) == k:
             return Instances.empty()
-        xy = np.array(self.xy)
+        xy = np.array(self.xy[k:])
         return Instances(
-            cls=np.array(self.cls, dtype=np.int64),
+            cls=np.array(self.cls[k:], dtype=np.int64),
             uv_px=self.ctx.grid.world_to_pixel(xy),
-            radius_px=np.array(self.radius) / self.ctx.grid.resolution_m,
+            radius_px=np.array(self.radius[k:]) / self.ctx.grid.resolution_m,
         )

@@ -13,7 +13,9 @@ is *invalid* when, checked in this order (the first failing rule is its reason):
    rasterisation's: a pixel is burnt when its centre is inside a feature, so a footprint may
    overlap a mapped obstacle, or keep clear of it, by up to ~½ px (r/2), and features thinner
    than a pixel may be missing from the raster;
-4. ``"spacing"``: ‖x_i − x_j‖ < D_ij = max(s(c_i, c_j)·(r_i + r_j), d_trunk) for some j.
+4. ``"spacing"``: ‖x_i − x_j‖ < D_ij = max(s(c_i, c_j)·(r_i + r_j), d_trunk) for some j,
+   another instance or a *standing* tree (``standing``: mapped trees kept as they are, which are
+   never moved or discarded and never checked against each other).
 
 Repair (deterministic; each update is simultaneous over all instances, Jacobi style):
 
@@ -27,9 +29,10 @@ Repair (deterministic; each update is simultaneous over all instances, Jacobi st
     boundary (bilinear at the pushed x_i; ∇S by central differences); re-snap centres that left
     the planting mask. An instance that breaks no rule does not move;
 (3) discard whatever still breaks rule 3 (rule 2 cannot fail: centres are re-snapped), then
-    resolve the remaining spacing conflicts greedily: visit conflicting instances by decreasing
-    crown radius (ties: by position x, y, then input index) and keep one unless it conflicts with
-    one already kept. The kept set then passes :func:`violations` by construction.
+    resolve the remaining spacing conflicts greedily: the standing trees are kept first, then visit
+    conflicting instances by decreasing crown radius (ties: by position x, y, then input index)
+    and keep one unless it conflicts with one already kept. The kept set then passes
+    :func:`violations` by construction.
 
 Order: pair pushes are summed in the order of their values, so a permuted input gives
 exactly the permuted result, except for instances with identical input positions (split along ±x
@@ -125,6 +128,29 @@ class RepairConfig:
 
 
 @dataclass(frozen=True)
+class Standing:
+    """Trees that stay where they are (mapped trees kept): neighbours in the spacing rule only.
+
+    Attributes
+    ----------
+    xy_m, radius_m, cls
+        (m, 2) positions [m], (m,) crown radii [m], (m,) class indices.
+    """
+
+    xy_m: np.ndarray
+    radius_m: np.ndarray
+    cls: np.ndarray
+
+    @classmethod
+    def none(cls) -> Standing:
+        """No standing tree."""
+        return cls(np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.int64))
+
+    def __len__(self) -> int:
+        return len(self.cls)
+
+
+@dataclass(frozen=True)
 class RepairResult:
     """Per-instance outcome of :func:`repair` (n = number of input instances).
 
@@ -211,15 +237,11 @@ class RepairField:
 
     def in_raster(self, xy_m: np.ndarray) -> np.ndarray:
         """(n,) finite and inside the raster."""
-        finite = np.isfinite(xy_m).all(axis=1)
-        rows, cols = self.grid.pixel_index(np.where(finite[:, None], np.clip(xy_m, -1e12, 1e12), 0.0))
-        return finite & (rows >= 0) & (rows < self.grid.height_px) & (cols >= 0) & (cols < self.grid.width_px)
+        return self.grid.lookup(np.ones(self.grid.shape, dtype=bool), xy_m, False)
 
     def plantable(self, xy_m: np.ndarray) -> np.ndarray:
         """(n,) inside the raster, on a planting pixel."""
-        ok = self.in_raster(xy_m)
-        ok[ok] = self.planting[self.grid.pixel_index(xy_m[ok])]
-        return ok
+        return self.grid.lookup(self.planting, xy_m, False)
 
     def snap(self, xy_m: np.ndarray) -> np.ndarray:
         """(n, 2) centre of the nearest planting pixel to the pixel containing each point [m]."""
@@ -254,14 +276,20 @@ def _disc_hits(uv: np.ndarray, radius_px: np.ndarray, obstacle: np.ndarray) -> n
 
 
 def _conflicts(
-    xy_m: np.ndarray, radius_m: np.ndarray, cls: np.ndarray, config: RepairConfig
+    xy_m: np.ndarray, radius_m: np.ndarray, cls: np.ndarray, config: RepairConfig, movable: int | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pairs (k, 2) with d_ij < D_ij, sorted, their distances d_ij and required distances D_ij."""
+    """Pairs (k, 2) with d_ij < D_ij, sorted, their distances d_ij and required distances D_ij.
+
+    With ``movable`` set, the entries from that index on are standing trees: pairs of two of them
+    are not conflicts.
+    """
     if len(xy_m) < 2:
         return np.zeros((0, 2), dtype=np.int64), np.zeros(0), np.zeros(0)
     reach = max(2.0 * float(radius_m.max()) * float(config.factor_matrix.max()), config.min_trunk_distance_m)
     pairs = cKDTree(xy_m).query_pairs(reach, output_type="ndarray").reshape(-1, 2)
     pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    if movable is not None:
+        pairs = pairs[pairs[:, 0] < movable]
     i, j = pairs[:, 0], pairs[:, 1]
     d = np.linalg.norm(xy_m[j] - xy_m[i], axis=1)
     need = config.min_distance_m(cls[i], cls[j], radius_m[i], radius_m[j])
@@ -270,7 +298,12 @@ def _conflicts(
 
 
 def _check(
-    xy_m: np.ndarray, radius_m: np.ndarray, cls: np.ndarray, field: RepairField, config: RepairConfig
+    xy_m: np.ndarray,
+    radius_m: np.ndarray,
+    cls: np.ndarray,
+    field: RepairField,
+    config: RepairConfig,
+    standing: Standing,
 ) -> np.ndarray:
     """(n,) object array of reasons (:func:`violations`)."""
     reason = np.full(len(xy_m), "", dtype=object)
@@ -282,8 +315,21 @@ def _check(
     hits = field.footprint_hits(xy_m[idx], config.footprint_factor * radius_m[idx])
     reason[idx[hits]] = FOOTPRINT
     idx = idx[~hits]
-    reason[idx[_conflicts(xy_m[idx], radius_m[idx], cls[idx], config)[0]].ravel()] = SPACING
+    pairs = _conflicts(*_with_standing(xy_m[idx], radius_m[idx], cls[idx], standing), config, len(idx))[0]
+    movable = pairs.ravel()
+    reason[idx[movable[movable < len(idx)]]] = SPACING
     return reason
+
+
+def _with_standing(
+    xy_m: np.ndarray, radius_m: np.ndarray, cls: np.ndarray, standing: Standing
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The instance arrays followed by the standing trees'."""
+    return (
+        np.vstack([xy_m, standing.xy_m]),
+        np.concatenate([radius_m, standing.radius_m]),
+        np.concatenate([cls, standing.cls]),
+    )
 
 
 def violations(
@@ -292,14 +338,15 @@ def violations(
     cls: np.ndarray,
     field: RepairField,
     config: RepairConfig = RepairConfig(),
+    standing: Standing | None = None,
 ) -> np.ndarray:
     """(n,) the first broken rule of each instance (module docstring), ``""`` if feasible.
 
-    Spacing is checked among the instances that pass rules 1–3, symmetrically: both members of a
-    conflicting pair get ``"spacing"``.
+    Spacing is checked among the instances that pass rules 1–3 and the ``standing`` trees,
+    symmetrically: both instances of a conflicting pair get ``"spacing"``.
     """
     xy, r, c = _inputs(xy_m, radius_m, cls)
-    return _check(xy, r, c, field, config).astype(str)
+    return _check(xy, r, c, field, config, standing or Standing.none()).astype(str)
 
 
 def repair(
@@ -308,9 +355,11 @@ def repair(
     cls: np.ndarray,
     field: RepairField,
     config: RepairConfig = RepairConfig(),
+    standing: Standing | None = None,
 ) -> RepairResult:
-    """Make a layout feasible: snap, push, discard (module docstring); the output passes
-    :func:`violations` and a feasible input comes back unchanged."""
+    """Make a layout feasible around the ``standing`` trees: snap, push, discard (module
+    docstring); the output passes :func:`violations` and a feasible input comes back unchanged."""
+    standing = standing or Standing.none()
     xy0, r, c = _inputs(xy_m, radius_m, cls)
     alive = field.in_raster(xy0)
     xy = xy0.copy()
@@ -322,15 +371,11 @@ def repair(
     for _ in range(config.max_iterations):
         p, q = xy[idx], f_m[idx]
         hit = field.footprint_hits(p, q)
-        pairs, d, need = _conflicts(p, r[idx], c[idx], config)
+        pairs, d, need = _conflicts(*_with_standing(p, r[idx], c[idx], standing), config, len(p))
         if not hit.any() and not len(pairs):
             break
-        i, j = pairs[:, 0], pairs[:, 1]
-        delta = np.where((d > 0)[:, None], p[j] - p[i], xy0[idx[j]] - xy0[idx[i]])
-        norm = np.linalg.norm(delta, axis=1, keepdims=True)
-        unit = np.divide(delta, norm, out=np.tile([1.0, 0.0], (len(d), 1)), where=norm > 0)
-        half = (0.5 * (need - d + config.spacing_slack_m))[:, None] * unit
-        push = _sum_by_target(np.concatenate([i, j]), np.vstack([-half, half]), len(p))
+        push = _spacing_push(pairs, d, need, np.vstack([p, standing.xy_m]),
+                             np.vstack([xy0[idx], standing.xy_m]), len(p), config)  # fmt: skip
         p = p + push
         act = np.flatnonzero(hit | push.any(axis=1))
         sdf, normal = field.sample(p[act])
@@ -340,15 +385,38 @@ def repair(
         off = ~field.plantable(p)
         p[off] = field.snap(p[off])
         xy[idx] = p
-    reason = _check(xy, r, c, field, config)
+    reason = _check(xy, r, c, field, config, standing)
     reason[reason == SPACING] = ""
-    reason[_greedy_discard(xy, r, c, reason == "", config)] = SPACING
+    reason[_greedy_discard(xy, r, c, reason == "", config, standing)] = SPACING
     kept = reason == ""
     xy[~kept] = xy0[~kept]
     moved = np.zeros(len(xy))
     moved[kept] = np.linalg.norm(xy[kept] - xy0[kept], axis=1)
     status = np.where(kept, np.where(moved > 0, "moved", "kept"), "discarded")
     return RepairResult(xy, kept, status, moved, reason.astype(str))
+
+
+def _spacing_push(
+    pairs: np.ndarray,
+    d: np.ndarray,
+    need: np.ndarray,
+    xy_m: np.ndarray,
+    xy0_m: np.ndarray,
+    movable: int,
+    config: RepairConfig,
+) -> np.ndarray:
+    """(movable, 2) pushes that separate the conflicting ``pairs``: half of (D − d + slack) each
+    along x_j − x_i (coincident: along the input positions' difference, else +x); the whole of it
+    for an instance whose partner is a standing tree (index ≥ ``movable``), which does not move."""
+    i, j = pairs[:, 0], pairs[:, 1]
+    delta = np.where((d > 0)[:, None], xy_m[j] - xy_m[i], xy0_m[j] - xy0_m[i])
+    norm = np.linalg.norm(delta, axis=1, keepdims=True)
+    unit = np.divide(delta, norm, out=np.tile([1.0, 0.0], (len(d), 1)), where=norm > 0)
+    share = np.where(j < movable, 0.5, 1.0)
+    step = (share * (need - d + config.spacing_slack_m))[:, None] * unit
+    both = j < movable
+    target = np.concatenate([i, j[both]])
+    return _sum_by_target(target, np.vstack([-step, step[both]]), movable)
 
 
 def _sum_by_target(target: np.ndarray, vec: np.ndarray, n: int) -> np.ndarray:
@@ -360,20 +428,31 @@ def _sum_by_target(target: np.ndarray, vec: np.ndarray, n: int) -> np.ndarray:
 
 
 def _greedy_discard(
-    xy_m: np.ndarray, radius_m: np.ndarray, cls: np.ndarray, valid: np.ndarray, config: RepairConfig
+    xy_m: np.ndarray,
+    radius_m: np.ndarray,
+    cls: np.ndarray,
+    valid: np.ndarray,
+    config: RepairConfig,
+    standing: Standing,
 ) -> np.ndarray:
-    """Indices to discard so that no spacing conflict remains among ``valid`` instances: visit the
-    conflicting ones by decreasing radius (ties: by x, y, then index) and keep each unless it
-    conflicts with one already kept."""
+    """Indices to discard so that no spacing conflict remains among ``valid`` instances and the
+    standing trees: the standing trees are kept, then the conflicting instances are visited by
+    decreasing radius (ties: by x, y, then index), each kept unless it conflicts with one already
+    kept."""
     idx = np.flatnonzero(valid)
-    pairs = idx[_conflicts(xy_m[idx], radius_m[idx], cls[idx], config)[0]]
+    n = len(xy_m)
+    local = _conflicts(*_with_standing(xy_m[idx], radius_m[idx], cls[idx], standing), config, len(idx))[0]
+    ids = np.concatenate([idx, n + np.arange(len(standing))])  # standing trees get ids n, n + 1, …
+    pairs = ids[local]
     neighbours: dict[int, list[int]] = {}
     for a, b in pairs.tolist():
         neighbours.setdefault(a, []).append(b)
         neighbours.setdefault(b, []).append(a)
-    kept: set[int] = set()
+    kept: set[int] = {k for k in neighbours if k >= n}
     dropped = []
-    for k in sorted(neighbours, key=lambda k: (-radius_m[k], xy_m[k, 0], xy_m[k, 1], k)):
+    for k in sorted(
+        (k for k in neighbours if k < n), key=lambda k: (-radius_m[k], xy_m[k, 0], xy_m[k, 1], k)
+    ):
         if kept.isdisjoint(neighbours[k]):
             kept.add(k)
         else:

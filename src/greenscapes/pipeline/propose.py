@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import shapely
 
 from greenscapes.config import SiteConfig
 from greenscapes.errors import ConfigError, InputError
@@ -19,15 +18,18 @@ from greenscapes.export.outdir import check_output_dir, staged_output, write_jso
 from greenscapes.export.rasters import write_png
 from greenscapes.layout.instances import Instances
 from greenscapes.layout.vlm_config import VlmSettings
+from greenscapes.pipeline.binding import BINDING_KEY, site_binding
 from greenscapes.pipeline.site import LoadedSite, load_site, write_site
 from greenscapes.plants.species import PLANT_CLASSES
+from greenscapes.progress import QUIET, Progress
 from greenscapes.site.raster import Masks, conditioning_image
 
 if TYPE_CHECKING:
     from greenscapes.layout.repair import RepairField
-    from greenscapes.layout.viewpoints import Viewpoints
+    from greenscapes.layout.styles import Resolution as StyleResolution
     from greenscapes.layout.vlm_config import Backend
     from greenscapes.scene import Scene
+    from greenscapes.viewpoint import Viewpoints
 
 
 @dataclass(frozen=True)
@@ -74,12 +76,11 @@ def _read_sketch(path: Path, shape: tuple[int, int]) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _Proposed:
-    """Instances of a proposal (pixel space), the picture they come from, where they come from,
-    and its own viewpoints (None: the path network's)."""
+    """New plants of a proposal (pixel space), the picture they come from, where they come from,
+    and its own viewpoints (None: the path network's). The standing trees are the site's."""
 
     image: np.ndarray
     instances: Instances
-    species: np.ndarray | None  # known species (existing trees), −1 unknown
     source: str
     record: dict[str, Any]
     viewpoints: Viewpoints | None = None
@@ -87,29 +88,24 @@ class _Proposed:
 
 def _on_grass(instances: Instances, masks: Masks) -> tuple[Instances, int]:
     """The instances whose centre lies on editable grass, and how many were dropped."""
-    cols, rows = np.floor(instances.uv_px).astype(np.int64).T
-    inside_raster = (rows >= 0) & (rows < masks.grid.height_px) & (cols >= 0) & (cols < masks.grid.width_px)
-    on_grass = np.zeros(len(instances), dtype=bool)
-    on_grass[inside_raster] = masks.editable[rows[inside_raster], cols[inside_raster]]
+    on_grass = masks.grid.lookup_px(masks.editable, instances.uv_px, False)
     return instances.subset(on_grass), int(np.count_nonzero(~on_grass))
 
 
 def _styled_proposals(
     request: ProposeRequest,
+    resolution: StyleResolution,
     loaded: LoadedSite,
     base: np.ndarray,
     backend: Backend | None,
     warn: Callable[[str], None],
 ) -> list[_Proposed]:
-    """K proposals of the prompt's style from the offline engine or a VLM backend."""
-    from greenscapes.layout.context import build_context
-    from greenscapes.layout.styles import resolve_style
+    """K proposals of the prompt's resolved style from the offline engine or a VLM backend."""
     from greenscapes.layout.vlm import ProposalInputs, make_proposer, propose_many
 
     masks = loaded.masks
-    resolution = resolve_style(request.prompt, request.density_factor, request.spacing_m, request.mix)
     style = resolution.style
-    inputs = ProposalInputs(masks, base, build_context(loaded.site, masks), style)
+    inputs = ProposalInputs(masks, base, loaded.context(), style)
     out = []
     for candidate in propose_many(make_proposer(backend, warn), inputs, request.seed, request.proposals):
         instances, dropped = _on_grass(candidate.instances, masks)
@@ -124,40 +120,21 @@ def _styled_proposals(
             "dropped_off_grass": dropped,
         }
         source = f"style:{style.name}" if used == "offline" else f"{used}:style:{style.name}"
-        out.append(_Proposed(candidate.image, instances, None, source, record, candidate.viewpoints))
+        out.append(_Proposed(candidate.image, instances, source, record, candidate.viewpoints))
     return out
 
 
-def _propose_instances(
-    request: ProposeRequest,
-    loaded: LoadedSite,
-    base: np.ndarray,
-    backend: Backend | None,
-    warn: Callable[[str], None],
-) -> list[_Proposed]:
-    """Instances from the style engine or a VLM (K of them), a sketch, VLM boxes or the existing
-    trees (--prior)."""
-    from greenscapes.layout.existing import instances_from_trees, read_inventory
+def _given_instances(request: ProposeRequest, loaded: LoadedSite, base: np.ndarray) -> _Proposed:
+    """The plants a request gives itself: a sketch's or VLM boxes' instances (on the grass), or
+    none beside the standing trees (``--prior``: mapped, or an inventory's)."""
     from greenscapes.layout.extract import extract_instances, instances_from_boxes
     from greenscapes.layout.procedural import paint
-    from greenscapes.plants.species import load_library
     from greenscapes.site.geojson import load_json
 
-    site, masks = loaded.site, loaded.masks
-    if request.styled:
-        return _styled_proposals(request, loaded, base, backend, warn)
+    masks = loaded.masks
     if request.prior is not None:
-        if request.prior == "existing":
-            trees, source = list(site.trees), "existing:osm"
-        else:
-            inventory = Path(request.prior)
-            trees, source = read_inventory(inventory, site), f"inventory:{inventory.name}"
-        inside = [t for t in trees if site.lot.covers(shapely.Point(t.x_m, t.y_m))]
-        found = instances_from_trees(inside, load_library(), source)
-        res = masks.grid.resolution_m
-        inst = Instances(found.cls, masks.grid.world_to_pixel(found.xy_m), found.radius_m / res)
-        record = {"seed": request.seed, "style": None}
-        return [_Proposed(paint(base, masks.editable, inst), inst, found.species, source, record)]
+        none = Instances(np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0))
+        return _Proposed(base, none, loaded.existing.source, {"seed": request.seed, "style": None})
     image = base if request.sketch is None else _read_sketch(request.sketch, masks.grid.shape)
     named = request.sketch or request.boxes
     assert named is not None
@@ -168,11 +145,7 @@ def _propose_instances(
     else:
         instances = extract_instances(image, unknown=~masks.editable)
     kept, dropped = _on_grass(instances, masks)
-    return [
-        _Proposed(
-            image, kept, None, source, {"seed": request.seed, "style": None, "dropped_off_grass": dropped}
-        )
-    ]
+    return _Proposed(image, kept, source, {"seed": request.seed, "style": None, "dropped_off_grass": dropped})
 
 
 def _warn_stderr(message: str) -> None:
@@ -197,14 +170,14 @@ def _build(
     loaded: LoadedSite,
     request: ProposeRequest,
     viewpoints: Viewpoints,
-    field: RepairField | None,
+    field: RepairField,
 ) -> _Built:
-    """Repair a proposal with the site's repair ``field`` (existing trees stay as mapped: no field
-    needed), build its scene, describe it."""
+    """Repair a proposal's new plants with the site's repair ``field`` around the trees kept
+    standing, build the scene of both, describe it."""
     from greenscapes.export.geojson import instance_features
-    from greenscapes.layout.repair import repair
+    from greenscapes.pipeline.scenes import repaired_scene
     from greenscapes.plants.species import load_library
-    from greenscapes.scene import StaticScene, build_scene
+    from greenscapes.scene import StaticScene
     from greenscapes.sim.style_metrics import style_descriptors
 
     site, masks = loaded.site, loaded.masks
@@ -212,42 +185,47 @@ def _build(
     viewpoints = proposed.viewpoints or viewpoints
     xy = instances.xy_m(masks.grid)
     radius_m = instances.radius_m(masks.grid)
-    lonlat = site.frame.local_to_lonlat(xy) if len(xy) else np.zeros((0, 2))
-    if proposed.species is None:  # a proposal is made feasible; existing trees stay as mapped
-        if field is None:
-            raise ValueError("a proposal needs the site's repair field")
-        fixed = repair(xy, radius_m, instances.cls, field)
-        keep, positions = fixed.kept, fixed.xy_m
-        per_instance = zip(instances.cls, fixed.status, fixed.moved_m, fixed.reason, strict=True)
-        repair_record: dict[str, Any] = fixed.summary() | {
-            "instances": [
-                {"index": i, "class": PLANT_CLASSES[int(c)], "status": str(st), "moved_m": round(float(m), 3),
-                 "reason": str(r)}
-                for i, (c, st, m, r) in enumerate(per_instance)
-            ]
-        }  # fmt: skip
-    else:
-        keep, positions = np.ones(len(instances), dtype=bool), xy
-        repair_record = {"skipped": "existing vegetation is kept as mapped", "kept": len(instances)}
     static = StaticScene(site, masks, viewpoints, load_library())
-    species = None if proposed.species is None else proposed.species[keep]
-    seed = int(proposed.record["seed"])
-    scene = build_scene(positions[keep], radius_m[keep], instances.cls[keep], static, seed, species)
+    scene, fixed = repaired_scene(
+        loaded, static, xy, radius_m, instances.cls, int(proposed.record["seed"]), field
+    )
+    per_instance = zip(instances.cls, fixed.status, fixed.moved_m, fixed.reason, strict=True)
+    repair_record: dict[str, Any] = fixed.summary() | {
+        "standing_trees": len(loaded.kept),
+        "instances": [
+            {"index": i, "class": PLANT_CLASSES[int(c)], "status": str(st), "moved_m": round(float(m), 3),
+             "reason": str(r)}
+            for i, (c, st, m, r) in enumerate(per_instance)
+        ],
+    }  # fmt: skip
+    lonlat = site.frame.local_to_lonlat(scene.xy_m)
     record = proposed.record | {
         "prompt": request.prompt,
         "source": source,
         "counts": instances.counts(),
+        "existing_trees": _existing_record(loaded),
         "style_descriptors": style_descriptors(lonlat),
         "viewpoints": len(viewpoints.xy_m),
         "viewpoints_from": "path network" if proposed.viewpoints is None else "vlm",
         "scene_instances": len(scene),
     }
-    instances_geojson = instance_features(lonlat, instances.cls, radius_m, source)
+    instances_geojson = instance_features(site.frame.local_to_lonlat(xy), instances.cls, radius_m, source)
     return _Built(proposed, viewpoints, scene, record, repair_record, instances_geojson)
 
 
-def _write_proposal(folder: Path, built: _Built, loaded: LoadedSite, base: np.ndarray) -> None:
-    """The files of one proposal: pictures, instances, viewpoints, layout, scene, records."""
+def _existing_record(loaded: LoadedSite) -> dict[str, Any]:
+    """What became of the lot's standing trees: the mode, how many, where they come from."""
+    existing = loaded.existing
+    by_class = {c: int(np.count_nonzero(existing.cls == i)) for i, c in enumerate(PLANT_CLASSES)}
+    return {"mode": loaded.config.existing_trees, "source": existing.source, "trees": len(existing),
+            "by_class": by_class, "in_scene": len(loaded.kept)}  # fmt: skip
+
+
+def _write_proposal(
+    folder: Path, built: _Built, loaded: LoadedSite, base: np.ndarray, binding: dict[str, Any]
+) -> None:
+    """The files of one proposal: pictures, instances, viewpoints, layout (with its site record
+    ``binding``), scene, records."""
     from greenscapes.export.geojson import layout_features
     from greenscapes.export.gltf import write_scene_glb
     from greenscapes.export.pictures import overlay_picture
@@ -255,12 +233,14 @@ def _write_proposal(folder: Path, built: _Built, loaded: LoadedSite, base: np.nd
 
     grid = loaded.masks.grid
     write_png(folder / "proposal.png", built.proposed.image)
-    overlay_picture(base, built.proposed.instances, built.viewpoints, grid, folder / "proposal_overlay.png")
+    kept = loaded.kept
+    overlay_picture(base, built.proposed.instances, built.viewpoints, grid, folder / "proposal_overlay.png",
+                    existing_xy_m=kept.xy_m, existing_radius_m=kept.radius_m)  # fmt: skip
     write_feature_collection(folder / "instances.geojson", built.instances_geojson)
     write_feature_collection(
         folder / "viewpoints.geojson", viewpoints_geojson_features(built.viewpoints, loaded.site.frame)
     )
-    write_feature_collection(folder / "layout.geojson", layout_features(built.scene))
+    write_feature_collection(folder / "layout.geojson", layout_features(built.scene), {BINDING_KEY: binding})
     write_scene_glb(built.scene, folder / "scene.glb")
     write_json(folder / "repair.json", built.repair_record)
     write_json(folder / "proposal.json", built.record)
@@ -273,6 +253,30 @@ def _summary_row(folder: str, record: dict[str, Any]) -> dict[str, Any]:
     return {"folder": folder, "backend": proposer.get("backend"), **{k: record[k] for k in keys}}
 
 
+def _check_request(request: ProposeRequest, config: SiteConfig) -> None:
+    """Refuse combinations that would drop part of the request without a word."""
+    if request.proposals < 1:
+        raise ConfigError(f"--proposals must be at least 1, got {request.proposals}")
+    given = [name for name, v in (("--sketch", request.sketch), ("--boxes", request.boxes),
+                                  ("--prior", request.prior)) if v is not None]  # fmt: skip
+    if len(given) > 1:
+        raise ConfigError(f"give one of {', '.join(given)}, not several")
+    if not request.styled and (request.proposals > 1 or request.vlm.backend != "offline"):
+        raise ConfigError(
+            "--proposals and --backend apply to style proposals, not to --sketch, --boxes or --prior"
+        )
+    if given and request.prompt:
+        raise ConfigError(
+            f"--prompt is not used with {given[0]}, which gives the plants itself; drop --prompt, or drop "
+            f"{given[0]} to plant the prompt's style (around the mapped trees: --existing keep)"
+        )
+    if request.prior is not None and config.existing_trees != "keep":
+        raise ConfigError(
+            f"--prior {request.prior} scores the standing trees as they are; it needs --existing keep, "
+            f"not {config.existing_trees}"
+        )
+
+
 def run_propose(
     path: Path | None,
     lot: str | None,
@@ -280,49 +284,63 @@ def run_propose(
     out_dir: Path,
     config: SiteConfig,
     warn: Callable[[str], None] | None = None,
+    overwrite: bool = False,
+    progress: Progress = QUIET,
 ) -> list[dict[str, Any]]:
     """``greenscapes propose``: layout proposals, their instances, viewpoints and descriptors,
-    repaired into feasible scenes (layout.geojson, scene.glb, repair.json).
+    repaired around the standing trees into feasible scenes (layout.geojson, scene.glb,
+    repair.json).
 
     One proposal writes its files into ``out_dir`` beside the site files; K > 1 write
     ``proposal_1/`` … ``proposal_K/`` (the same files each) and ``proposals.json`` (one line per
     proposal). The backend is checked (key, SDK, endpoint) before the site is read. ``warn``
-    receives the fallback warnings (default: one line each on stderr). Returns the proposal
-    records (proposal.json).
+    receives the fallback warnings (default: one line each on stderr). ``--prior existing`` (or
+    an inventory file) makes the standing trees the whole layout. Returns the proposal records
+    (proposal.json).
     """
     from greenscapes.layout.repair import RepairField
+    from greenscapes.layout.styles import resolve_style
     from greenscapes.layout.viewpoints import choose_viewpoints
     from greenscapes.layout.vlm_config import resolve_backend
 
-    check_output_dir(out_dir)
-    if request.proposals < 1:
-        raise ConfigError(f"--proposals must be at least 1, got {request.proposals}")
-    if not request.styled and (request.proposals > 1 or request.vlm.backend != "offline"):
-        raise ConfigError(
-            "--proposals and --backend apply to style proposals, not to --sketch, --boxes or --prior"
-        )
+    check_output_dir(out_dir, "propose", overwrite)
+    _check_request(request, config)
     backend = resolve_backend(request.vlm) if request.styled else None
-    loaded = load_site(path, lot, config)
-    base = conditioning_image(loaded.masks)
-    proposals = _propose_instances(request, loaded, base, backend, warn or _warn_stderr)
-    viewpoints = choose_viewpoints(loaded.site, loaded.masks)
-    # the repair field depends on the site only: built once for all K proposals
-    field = RepairField.from_masks(loaded.masks) if any(p.species is None for p in proposals) else None
-    built = [_build(p, loaded, request, viewpoints, field) for p in proposals]
+    resolution = None
+    if request.styled:
+        resolution = resolve_style(request.prompt, request.density_factor, request.spacing_m, request.mix)
+    inventory = Path(request.prior) if request.prior not in (None, "existing") else None
+    with progress.step("site and inputs read") as info:  # every input is checked in this step
+        loaded = load_site(path, lot, config, inventory)
+        base = conditioning_image(loaded.masks)
+        given = None if resolution else [_given_instances(request, loaded, base)]
+        info["detail"] = loaded.describe()
+    with progress.step("proposed") as info:
+        if resolution is not None:
+            given = _styled_proposals(request, resolution, loaded, base, backend, warn or _warn_stderr)
+        assert given is not None
+        proposals = given
+        viewpoints = choose_viewpoints(loaded.site, loaded.masks)
+        # the repair field depends on the site only: built once for all K proposals
+        field = RepairField.from_masks(loaded.masks)
+        built = [_build(p, loaded, request, viewpoints, field) for p in proposals]
+        info["detail"] = ", ".join(f"{len(b.scene)} plants" for b in built)
     folders = [""] if len(built) == 1 else [f"proposal_{i}" for i in range(1, len(built) + 1)]
-    with staged_output(out_dir) as stage:
+    with staged_output(out_dir, "propose", overwrite) as stage, progress.step("files written"):
         write_site(stage, loaded)
+        binding = site_binding(loaded, out_dir)
         for name, b in zip(folders, built, strict=True):
             (stage / name).mkdir(exist_ok=True)
-            _write_proposal(stage / name, b, loaded, base)
+            _write_proposal(stage / name, b, loaded, base, binding)
         if len(built) > 1:
             write_json(
                 stage / "proposals.json",
                 {"proposals": [_summary_row(n, b.record) for n, b in zip(folders, built, strict=True)]},
             )
-        named = [Path(request.prior)] if request.prior not in (None, "existing") else []
-        inputs = [loaded.site.source, *named] + [p for p in (request.sketch, request.boxes) if p is not None]
-        record = manifest("propose", request, inputs, seed=request.seed)
+        inputs = [loaded.site.source, *([inventory] if inventory else [])]
+        inputs += [p for p in (request.sketch, request.boxes) if p is not None]
+        record = manifest("propose", {"request": request, "site": config}, inputs, seed=request.seed)
+        record["site"] = binding
         if request.styled:
             record["proposer"] = backend.describe() if backend else {"backend": "offline"}
             record["proposals"] = [b.record["proposer"] for b in built]

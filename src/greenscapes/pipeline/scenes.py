@@ -1,30 +1,57 @@
-"""A named style's scene on a loaded site, built in one call (for benchmarks and tests)."""
+"""Scenes of a loaded site: new plants repaired around the trees kept standing, and both built
+into one scene; and a named style's scene in one call (for benchmarks and tests)."""
 
 from __future__ import annotations
 
+import numpy as np
+
+from greenscapes.layout.repair import RepairField, RepairResult, Standing, repair
 from greenscapes.pipeline.site import LoadedSite
-from greenscapes.scene import Scene
+from greenscapes.scene import Scene, StaticScene, build_scene
 from greenscapes.site.raster import conditioning_image
+
+
+def repaired_scene(
+    loaded: LoadedSite,
+    static: StaticScene,
+    xy_m: np.ndarray,
+    radius_m: np.ndarray,
+    cls: np.ndarray,
+    seed: int,
+    field: RepairField,
+) -> tuple[Scene, RepairResult]:
+    """Repair new plants ((n, 2) centres [m], (n,) crown radii [m], (n,) classes) with the site's
+    repair ``field`` around the trees kept standing, and build the scene of both: the kept new
+    plants first (species drawn with ``seed``), then the standing trees (``existing``)."""
+    kept = loaded.kept
+    fixed = repair(xy_m, radius_m, cls, field, standing=Standing(kept.xy_m, kept.radius_m, kept.cls))
+    n_new = int(np.count_nonzero(fixed.kept))
+    scene = build_scene(
+        np.vstack([fixed.xy_m[fixed.kept], kept.xy_m]),
+        np.concatenate([np.asarray(radius_m, float)[fixed.kept], kept.radius_m]),
+        np.concatenate([np.asarray(cls, np.int64)[fixed.kept], kept.cls]),
+        static,
+        seed,
+        species=np.concatenate([np.full(n_new, -1, dtype=np.int64), kept.species]),
+        existing=np.arange(n_new + len(kept)) >= n_new,
+    )
+    return scene, fixed
 
 
 def style_scene(loaded: LoadedSite, style: str, seed: int = 0, repaired: bool = False) -> Scene:
     """The offline engine's proposal of a named style on a loaded site as a scene, from the painted
-    truth (exact centres and radii, before extraction), made feasible by :func:`repair` when
-    ``repaired``, with the path-network viewpoints; species drawn with the same seed. For benchmarks
-    and tests."""
-    from greenscapes.layout.context import build_context
+    truth (exact centres and radii, before extraction), with the path-network viewpoints; species
+    drawn with the same seed. ``repaired``: made feasible around the standing trees and with them
+    in the scene, as ``greenscapes propose`` builds it; else the new plants alone, unrepaired."""
     from greenscapes.layout.procedural import propose
-    from greenscapes.layout.repair import RepairField, repair
     from greenscapes.layout.styles import load_styles
     from greenscapes.layout.viewpoints import choose_viewpoints
     from greenscapes.plants.species import load_library
-    from greenscapes.scene import StaticScene, build_scene
 
     site, masks = loaded.site, loaded.masks
     static = StaticScene(site, masks, choose_viewpoints(site, masks), load_library())
-    truth = propose(build_context(site, masks), conditioning_image(masks), load_styles()[style], seed).truth
+    truth = propose(loaded.context(), conditioning_image(masks), load_styles()[style], seed).truth
     xy, radius, cls = truth.xy_m(masks.grid), truth.radius_m(masks.grid), truth.cls
     if repaired:
-        fixed = repair(xy, radius, cls, RepairField.from_masks(masks))
-        xy, radius, cls = fixed.xy_m[fixed.kept], radius[fixed.kept], cls[fixed.kept]
+        return repaired_scene(loaded, static, xy, radius, cls, seed, RepairField.from_masks(masks))[0]
     return build_scene(xy, radius, cls, static, seed=seed)

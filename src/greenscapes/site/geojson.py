@@ -42,7 +42,12 @@ def load_json(path: Path) -> Any:
 
 def read_geojson(path: Path) -> ReadResult:
     """All features of a GeoJSON FeatureCollection, Feature or bare geometry in EPSG:4326."""
-    doc = load_json(path)
+    return geojson_features(load_json(path), path)
+
+
+def geojson_features(doc: Any, path: Path) -> ReadResult:
+    """The features of a parsed GeoJSON document ``doc`` read from ``path`` (see
+    :func:`read_geojson`)."""
     if not isinstance(doc, dict) or "type" not in doc:
         raise InputError(f"{path}: not a GeoJSON object (no 'type' member)")
     crs_name = (doc.get("crs") or {}).get("properties", {}).get("name")

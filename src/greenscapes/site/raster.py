@@ -4,6 +4,10 @@ Painting order is :data:`~greenscapes.site.classes.REGION_CLASSES` (buildings la
 Inside the lot, unmapped ground counts as grass; outside it, grass is shown as context (the
 proposer paints inside the lot only).
 
+The lot's mapped trees, when kept standing, are passed in as crown discs: their crowns are taken
+out of the editable and planting masks (a designer never plants on a standing tree) and drawn in
+their own palette colour on the conditioning image, so a proposer sees them as fixed.
+
 Setbacks are measured with the Euclidean distance transform from pixel centre to the nearest
 pixel centre of each excluded class, so they hold to within half a pixel.
 """
@@ -14,6 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 from rasterio.features import rasterize
 from scipy.ndimage import distance_transform_edt
 
@@ -24,8 +29,9 @@ from greenscapes.site.classes import CLASS_ID, EXCLUDED_CLASSES, REGION_CLASSES
 from greenscapes.site.site import Site
 
 #: Conditioning-image colours (sRGB). Every pair is at least ΔE*ab = 30 apart in CIELAB (CIE76),
-#: so that extraction can classify pixels by the nearest palette colour. The last three are the
-#: canopy classes that a proposer paints.
+#: so that extraction can classify pixels by the nearest palette colour. ``existing_tree`` is the
+#: crown of a mapped tree kept standing (a dark bark brown, ΔE ≥ 38 from every other colour); the
+#: last three are the canopy classes that a proposer paints.
 PALETTE_RGB: Mapping[str, tuple[int, int, int]] = {
     "context": (235, 235, 235),
     "grass": (160, 215, 125),
@@ -37,6 +43,7 @@ PALETTE_RGB: Mapping[str, tuple[int, int, int]] = {
     "road": (70, 70, 70),
     "path": (250, 240, 110),
     "building": (190, 50, 50),
+    "existing_tree": (90, 50, 0),
     "large_tree": (0, 90, 40),
     "small_tree": (0, 180, 170),
     "shrub": (170, 60, 190),
@@ -63,6 +70,8 @@ class Masks:
         Where vegetation may not be placed: excluded classes and everything outside the lot.
     paths
         Walkable paths.
+    standing
+        Crowns of the mapped trees kept standing (none unless given to :func:`rasterize_site`).
     """
 
     grid: Grid
@@ -72,6 +81,7 @@ class Masks:
     planting: np.ndarray
     exclusion: np.ndarray
     paths: np.ndarray
+    standing: np.ndarray
 
     def area_m2(self, mask: np.ndarray) -> float:
         """Area [m²] of a mask: pixel count × r²."""
@@ -107,8 +117,19 @@ def site_grid(site: Site, config: SiteConfig) -> Grid:
     return grid
 
 
-def rasterize_site(site: Site, config: SiteConfig) -> Masks:
-    """Class raster and masks of ``site`` (see the module docstring for the rules)."""
+def rasterize_site(
+    site: Site, config: SiteConfig, standing: tuple[np.ndarray, np.ndarray] | None = None
+) -> Masks:
+    """Class raster and masks of ``site`` (see the module docstring for the rules).
+
+    Parameters
+    ----------
+    site, config
+        The site and how to rasterise it.
+    standing
+        ((n, 2) centres [m], (n,) crown radii [m]) of the trees kept standing: pixels whose centre
+        lies within a crown are neither editable nor plantable.
+    """
     grid = site_grid(site, config)
     to_world = grid.pixel_to_world
     lot = rasterize([(site.lot, 1)], out_shape=grid.shape, transform=to_world, fill=0, dtype="uint8").astype(
@@ -123,7 +144,8 @@ def rasterize_site(site: Site, config: SiteConfig) -> Masks:
         burnt = rasterize(shapes, out_shape=grid.shape, transform=to_world, fill=255, dtype="uint8")
         classes = np.where(burnt != 255, burnt, classes)
     classes[~lot & (classes == CLASS_ID["grass"])] = CLASS_ID["context"]
-    editable = lot & (classes == CLASS_ID["grass"])
+    crowns = _crown_discs(grid, standing)
+    editable = lot & (classes == CLASS_ID["grass"]) & ~crowns
     exclusion = ~lot | np.isin(classes, _EXCLUDED_IDS)
     planting = editable & _clear_of_setbacks(classes, lot, grid.resolution_m, config)
     return Masks(
@@ -134,7 +156,19 @@ def rasterize_site(site: Site, config: SiteConfig) -> Masks:
         planting=planting,
         exclusion=exclusion,
         paths=classes == CLASS_ID["path"],
+        standing=crowns,
     )
+
+
+def _crown_discs(grid: Grid, standing: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+    """(rows, cols) bool: pixel centres within a standing crown, ‖p − x_i‖ ≤ r_i."""
+    crowns = np.zeros(grid.shape, dtype=bool)
+    if standing is None or not len(standing[0]):
+        return crowns
+    discs = shapely.buffer(shapely.points(np.asarray(standing[0], dtype=float)), np.asarray(standing[1]))
+    burnt = rasterize([(d, 1) for d in discs], out_shape=grid.shape, transform=grid.pixel_to_world, fill=0,
+                      dtype="uint8")  # fmt: skip
+    return burnt.astype(bool)
 
 
 def _clear_of_setbacks(classes: np.ndarray, lot: np.ndarray, res_m: float, config: SiteConfig) -> np.ndarray:
@@ -165,6 +199,9 @@ def palette_array() -> tuple[tuple[str, ...], np.ndarray]:
 
 
 def conditioning_image(masks: Masks) -> np.ndarray:
-    """(rows, cols, 3) uint8 sRGB picture of the class raster in :data:`PALETTE_RGB`."""
+    """(rows, cols, 3) uint8 sRGB picture of the class raster in :data:`PALETTE_RGB`, the standing
+    crowns drawn over every class but buildings (a crown seen from above covers a path)."""
     lut = np.array([PALETTE_RGB[name] for name in REGION_CLASSES], dtype=np.uint8)
-    return lut[masks.classes]
+    image = lut[masks.classes]
+    image[masks.standing & (masks.classes != CLASS_ID["building"])] = PALETTE_RGB["existing_tree"]
+    return image
