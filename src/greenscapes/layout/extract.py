@@ -126,8 +126,10 @@ def _compute_palette_lut(colours: np.ndarray, max_delta_e: float) -> np.ndarray:
     return np.where(de2.min(axis=1) <= max_delta_e**2, de2.argmin(axis=1), -1).astype(np.int8)
 
 
-def _palette_index(image: np.ndarray, max_delta_e: float) -> np.ndarray:
-    """(rows, cols) int8 index into :func:`~greenscapes.site.raster.palette_array` (−1: none)."""
+def palette_index(image: np.ndarray, max_delta_e: float) -> np.ndarray:
+    """(rows, cols) int8 index into :func:`~greenscapes.site.raster.palette_array` of each pixel's
+    nearest palette colour (CIE76 ΔE*ab, exact to within 3), −1 where it is farther than
+    ``max_delta_e`` (``inf``: always the nearest)."""
     img = np.asarray(image)
     if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
         raise InputError(f"a proposal image must be (rows, cols, 3) uint8 RGB, got {img.shape} {img.dtype}")
@@ -150,7 +152,7 @@ def classify_pixels(image: np.ndarray, max_delta_e: float = 20.0) -> np.ndarray:
     elsewhere: a pixel nearest to grass is not canopy. Looked up in a table over 64³ RGB cells
     (built once), so ΔE is exact to within 3 (palette colours are ≥ 30 apart).
     """
-    return _canopy_of_palette()[_palette_index(image, max_delta_e)]
+    return _canopy_of_palette()[palette_index(image, max_delta_e)]
 
 
 def _adjacent(a: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -3,7 +3,8 @@
 Edited image (:func:`check_edit`): decoded (PNG, JPEG, WebP …) and converted to RGB (alpha
 dropped); its size must equal the conditioning image's (a wrong size is rejected, never resized:
 resampling would move crowns and blur the palette). Every pixel is snapped to its nearest palette
-colour in CIELAB (CIE76 ΔE*ab); the reply is rejected when more than ``max_off_palette_fraction``
+colour in CIELAB (CIE76 ΔE*ab, by extraction's table: :func:`~greenscapes.layout.extract.palette_index`,
+exact to within 3); the reply is rejected when more than ``max_off_palette_fraction``
 of the pixels lie farther than ``palette_delta_e`` from every palette colour (a photo-like
 render, shading, texture). Non-editable pixels (everything but the lot's grass) whose snapped
 colour differs from the conditioning image are counted (``changed_fraction`` = their share of
@@ -31,6 +32,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import re
 from dataclasses import dataclass
 from typing import Any
@@ -38,10 +40,9 @@ from typing import Any
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 from scipy.ndimage import distance_transform_edt
-from skimage.color import rgb2lab
 
 from greenscapes.errors import InputError
-from greenscapes.layout.extract import box_label, instances_from_boxes
+from greenscapes.layout.extract import box_label, instances_from_boxes, palette_index
 from greenscapes.layout.instances import Instances
 from greenscapes.layout.vlm_retry import ReplyError
 from greenscapes.plants.species import PLANT_CLASSES
@@ -101,26 +102,6 @@ def decode_image(data: bytes) -> tuple[np.ndarray, str]:
         raise ReplyError(f"the image does not decode ({type(exc).__name__})") from None
 
 
-def snap_to_palette(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each pixel's nearest palette colour (CIE76 in CIELAB) and its distance ΔE.
-
-    Returns
-    -------
-    (rows, cols) int index into :func:`~greenscapes.site.raster.palette_array` and (rows, cols)
-    float ΔE*ab, computed once per distinct colour.
-    """
-    _, colours = palette_array()
-    codes = (rgb[..., 0].astype(np.int32) << 16) | (rgb[..., 1].astype(np.int32) << 8) | rgb[..., 2]
-    unique, inverse = np.unique(codes.ravel(), return_inverse=True)
-    distinct = np.stack([(unique >> 16) & 255, (unique >> 8) & 255, unique & 255], axis=1)
-    lab = rgb2lab(distinct[None].astype(float) / 255.0)[0]
-    pal = rgb2lab(colours[None].astype(float) / 255.0)[0]
-    de = np.sqrt(((lab[:, None, :] - pal[None]) ** 2).sum(axis=2))
-    nearest = de.argmin(axis=1)
-    shape = rgb.shape[:2]
-    return nearest[inverse].reshape(shape), de.min(axis=1)[inverse].reshape(shape)
-
-
 def check_edit(data: bytes, base: np.ndarray, editable: np.ndarray, limits: EditLimits) -> EditCheck:
     """Validate an edited conditioning image (see the module docstring).
 
@@ -148,8 +129,8 @@ def check_edit(data: bytes, base: np.ndarray, editable: np.ndarray, limits: Edit
             f"{base.shape[0]} px"
         )
     names, colours = palette_array()
-    index, delta_e = snap_to_palette(rgb)
-    off = float(np.mean(delta_e > limits.palette_delta_e))
+    index = palette_index(rgb, math.inf)  # the nearest colour, to snap to
+    off = float(np.mean(palette_index(rgb, limits.palette_delta_e) < 0))
     if off > limits.max_off_palette_fraction:
         raise ReplyError(
             f"{off:.1%} of the pixels are off the palette (limit {limits.max_off_palette_fraction:.1%})"
