@@ -6,7 +6,8 @@ Scenes: the demo site (Vanha kirkkopuisto) with the agroecological proposal (~30
 :data:`TARGETS_S`), and Kaisaniemen puisto (from ../shared/data, or $GREENSCAPES_SHARED_DATA) with its
 proposal for the README's prompt ("picturesque clumps and open lawns"). Both seed 0. The Evaluator is
 built once (its site-only set-up is timed apart), warmed up with one call (numba caches), then
-:meth:`Evaluator.evaluate` is timed ``--repeat`` times; medians of the whole call and of each stage.
+:meth:`Evaluator.evaluate` is timed ``--repeat`` times; medians of the whole call and of each stage;
+and :meth:`Evaluator.values` (the values-only mode of the refinement loop), ``--repeat`` times.
 """
 
 from __future__ import annotations
@@ -48,15 +49,22 @@ def _bench(name: str, scene: Scene, repeat: int) -> dict[str, object]:
         totals.append(time.perf_counter() - t0)
         stages.append(m.timings_s)
     total = statistics.median(totals)
+    lean = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        values = evaluator.values(scene)
+        lean.append(time.perf_counter() - t0)
+    assert values == m.values
     return {
         "site": name,
         "instances": len(scene),
         "setup_s": round(setup_s, 3),
         "evaluate_s": round(total, 4),
+        "values_s": round(statistics.median(lean), 4),
         "stages_s": {k: round(statistics.median(s[k] for s in stages), 4) for k in stages[0]},
         "target_s": TARGETS_S[name],
         "within_target": total <= TARGETS_S[name],
-        "metrics": {k: round(v, 4) for k, v in m.values.items()},
+        "metrics": {k: None if v is None else round(v, 4) for k, v in m.values.items()},
     }
 
 

@@ -26,7 +26,7 @@ from greenscapes.sim.acoustic_grid import (
     stencil_matrix,
     update_stencil_form,
 )
-from greenscapes.sim.acoustics import MAX_COARSE, AcousticModel, road_source_xy
+from greenscapes.sim.acoustics import MAX_COARSE, AcousticModel, road_source_xy, site_set_up, source_roads
 
 H = 2.0
 
@@ -180,6 +180,54 @@ def test_demo_site_source_receivers_and_no_road() -> None:
         AcousticModel(no_road, masks)
     with pytest.raises(InputError, match="outside the site"):
         AcousticModel(site, masks, source=(1e5, 0.0))
+
+
+@pytest.mark.parametrize("where", ["demo", "kaisaniemi"])
+def test_receivers_stand_on_the_paths_away_from_the_source(
+    where: str, request: pytest.FixtureRequest
+) -> None:
+    """8 distinct receivers on path pixels inside the lot, each at least 15 m from the source point
+    and from the main road it stands for, evenly spread (no two within 20 m), deterministic."""
+    if where == "demo":
+        loaded = load_site(None, None, SiteConfig())
+        site, masks = loaded.site, loaded.masks
+    else:
+        from greenscapes.site.raster import rasterize_site
+
+        site = request.getfixturevalue("kaisaniemi")
+        masks = rasterize_site(site, SiteConfig())
+    placed = site_set_up(site, masks)
+    recv, src = placed.receivers_m, placed.source_m
+    assert placed.receiver_surface == "paths" and recv.shape == (8, 3)
+    rows, cols = masks.grid.pixel_index(recv[:, :2])
+    assert np.all(masks.paths[rows, cols] & masks.lot[rows, cols])
+    assert np.all(shapely.contains_xy(site.lot, recv[:, 0], recv[:, 1]))
+    assert np.all(np.hypot(*(recv[:, :2] - src[:2]).T) >= 15.0)
+    roads = source_roads(site)
+    assert min(roads.distance(shapely.Point(p)) for p in recv[:, :2]) >= 15.0
+    gaps = np.hypot(*(recv[:, None, :2] - recv[None, :, :2]).transpose(2, 0, 1))
+    assert gaps[np.triu_indices(8, 1)].min() > 20.0
+    assert np.array_equal(site_set_up(site, masks).receivers_m, recv)
+
+
+def test_receivers_fall_back_to_grass_then_to_fewer() -> None:
+    """Without paths far enough the receivers stand on the lot's grass; when nothing lies far enough
+    there are none, and both means are NaN (absent for the Evaluator), without a solve."""
+    loaded = load_site(None, None, SiteConfig())
+    site, masks = loaded.site, loaded.masks
+    no_paths = dataclasses.replace(masks, paths=np.zeros_like(masks.paths))
+    grass = site_set_up(site, no_paths)
+    assert grass.receiver_surface == "grass" and len(grass.receivers_m) == 8
+    rows, cols = masks.grid.pixel_index(grass.receivers_m[:, :2])
+    assert np.all(masks.editable[rows, cols])
+    none = site_set_up(site, masks, AcousticConfig(min_source_distance_m=1e4))
+    assert none.receiver_surface == "none" and none.receivers_m.shape == (0, 3)
+    grid = VoxelGrid((0.0, 0.0), (4, 10, 10), H)
+    model = AcousticModel.from_grid(grid, np.zeros(grid.size, bool), np.array([10.0, 10.0, 0.5]),
+                                    np.zeros((0, 3)), AcousticConfig())  # fmt: skip
+    result = model.evaluate_crowns(_belt(12.0, 10.0, 4.0, 8.0))
+    assert result.attenuation_db.shape == (0,) and np.isnan(result.acoustic_db)
+    assert np.isnan(result.attenuation_db_mean)
 
 
 def test_far_receivers_match_a_tight_solve() -> None:

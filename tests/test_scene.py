@@ -66,8 +66,28 @@ def test_derived_scenes_share_the_static_part(static: StaticScene) -> None:
     assert scaled.static is scene.static and scaled.xy_m is scene.xy_m
     assert np.all(scaled.scale == 1.2) and not np.all(scene.scale == 1.2)
     assert np.all(scene.with_scales(np.full((20, 2), 9.0)).scale == MAX_SCALE)
-    swapped = scene.with_species(np.zeros(20, dtype=int), static.library.mu[np.zeros(20, dtype=int)])
-    assert swapped.static is scene.static and np.all(swapped.species == 0)
+
+
+
+def test_substitution_takes_the_new_species_mean_and_keeps_the_given_scales(static: StaticScene) -> None:
+    """z₀ becomes μ_j of the new species (scales applied once), scales are kept as given, and a
+    species of another class is refused."""
+    lib = static.library
+    scene = build_scene(*_instances(30, seed=5), static, seed=0)
+    other = np.array([next(j for j in lib.of_class(PLANT_CLASSES[c]) if j != s)
+                      for c, s in zip(scene.cls, scene.species, strict=True)])  # fmt: skip
+    scale = np.full((30, 2), 1.7)  # beyond MAX_SCALE: the caller's bound, not clipped here
+    swapped = scene.substituted(other, scale)
+    assert swapped.static is scene.static and np.array_equal(swapped.species, other)
+    assert np.array_equal(swapped.z0, lib.mu[other]) and np.array_equal(swapped.scale, scale)
+    assert np.allclose(swapped.z[:, 0], lib.mu[other, 0] * 1.7)
+    assert np.array_equal(swapped.existing, scene.existing)
+    wrong = scene.species.copy()
+    wrong[0] = lib.of_class(PLANT_CLASSES[(scene.cls[0] + 1) % 3])[0]
+    with pytest.raises(ValueError, match="class"):
+        scene.substituted(wrong, scene.scale)
+    with pytest.raises(ValueError, match="finite"):
+        scene.substituted(scene.species, np.zeros((30, 2)))
 
 
 def test_biomass_by_hand(static: StaticScene) -> None:

@@ -96,6 +96,90 @@ def _non_negative(text: str) -> float:
     return value
 
 
+def _add_proposal_arguments(parser: argparse.ArgumentParser, prior_help: str | None = None) -> None:
+    """The arguments ``propose`` and ``design`` share: the site, the proposal, the VLM backend."""
+    parser.add_argument("file", nargs="?", type=Path, help="OSM or GeoJSON site file; default: the demo site")
+    parser.add_argument("--lot", help="as for 'greenscapes site'")
+    parser.add_argument("--prompt", default="", help="the design strategy, e.g. 'formal, with allées'")
+    parser.add_argument(
+        "--sketch",
+        type=Path,
+        help="your own drawing in the palette on site.png (PNG), instead of the style engine",
+    )
+    parser.add_argument(
+        "--boxes",
+        type=Path,
+        help="instances as VLM boxes (JSON list of box_2d + label), instead of extraction",
+    )
+    parser.add_argument(
+        "--prior",
+        help=prior_help
+        or "start from what grows: 'existing' (the site's mapped trees) or a tree inventory (GeoJSON / CSV)",
+    )
+    parser.add_argument("--seed", type=_seed, default=0, help="random seed, >= 0 (default: %(default)s)")
+    parser.add_argument(
+        "--density", type=_factor("--density"), help="density factor over the style's own (e.g. 1.5)"
+    )
+    parser.add_argument(
+        "--spacing", type=_positive("--spacing"), help="in-row spacing of tree rows and grids [m]"
+    )
+    parser.add_argument("--mix", help="class mix, e.g. large_tree=0.5,small_tree=0.3,shrub=0.2")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--resolution", type=_positive("--resolution"), help="metres per pixel")
+    parser.add_argument(
+        "--margin", type=_non_negative, default=SiteConfig().margin_m, help="context kept around the lot [m]"
+    )
+    vlm = parser.add_argument_group("VLM backends (pip install 'greenscapes[vlm]'; see the README)")
+    vlm.add_argument("--backend", choices=("offline", "gemini", "openai"), default="offline",
+                     help="who paints the proposal (default: %(default)s)")  # fmt: skip
+    vlm.add_argument("--image-model", help="image-editing model (gemini default: gemini-2.5-flash-image)")
+    vlm.add_argument("--annotation-model", help="model of the box / dot / viewpoint passes")
+    vlm.add_argument("--base-url", help="endpoint, e.g. http://localhost:11434/v1 for a local server")
+    vlm.add_argument(
+        "--openai-image-edit",
+        action="store_true",
+        default=None,
+        help="the OpenAI-compatible endpoint implements /images/edits: let it paint",
+    )
+    vlm.add_argument("--vlm-timeout", type=_positive("--vlm-timeout"), help="per-request timeout [s] (60)")
+    vlm.add_argument("--vlm-attempts", type=_count("--vlm-attempts"), help="attempts per pass (3)")
+    vlm.add_argument(
+        "--vlm-config", type=Path, help="VLM config file (default: ~/.config/greenscapes/vlm.toml)"
+    )
+
+
+def _propose_request(args: argparse.Namespace) -> Any:
+    """The ProposeRequest of ``propose`` or ``design`` arguments."""
+    from greenscapes import pipeline
+    from greenscapes.layout.styles import parse_mix
+    from greenscapes.layout.vlm_config import VlmSettings
+
+    if not (args.prompt or args.sketch or args.boxes or args.prior):
+        raise ConfigError(f"{args.command}: give --prompt, --sketch, --boxes or --prior")
+    vlm = VlmSettings(
+        backend=args.backend,
+        image_model=args.image_model,
+        annotation_model=args.annotation_model,
+        base_url=args.base_url,
+        image_edit=args.openai_image_edit,
+        timeout_s=args.vlm_timeout,
+        attempts=args.vlm_attempts,
+        config_file=args.vlm_config,
+    )
+    return pipeline.ProposeRequest(
+        prompt=args.prompt,
+        seed=args.seed,
+        sketch=args.sketch,
+        boxes=args.boxes,
+        prior=args.prior,
+        density_factor=args.density,
+        spacing_m=args.spacing,
+        mix=parse_mix(args.mix) if args.mix else None,
+        proposals=getattr(args, "proposals", 1),
+        vlm=vlm,
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``greenscapes`` argument parser with all subcommands."""
     parser = _Parser(prog="greenscapes", description="Vegetation design for urban lots from OpenStreetMap.")
@@ -148,67 +232,34 @@ def build_parser() -> argparse.ArgumentParser:
         parents=[common, writes, existing],
         help="propose a layout for a prompt and extract its instances",
     )
-    propose.add_argument(
-        "file", nargs="?", type=Path, help="OSM or GeoJSON site file; default: the demo site"
-    )
-    propose.add_argument("--lot", help="as for 'greenscapes site'")
-    propose.add_argument("--prompt", default="", help="the design strategy, e.g. 'formal, with allées'")
-    propose.add_argument(
-        "--sketch",
-        type=Path,
-        help="your own drawing in the palette on site.png (PNG), instead of the style engine",
-    )
-    propose.add_argument(
-        "--boxes",
-        type=Path,
-        help="instances as VLM boxes (JSON list of box_2d + label), instead of extraction",
-    )
-    propose.add_argument(
-        "--prior",
-        help="start from what grows: 'existing' (the site's mapped trees) or a tree inventory "
-        "(GeoJSON / CSV)",
-    )
-    propose.add_argument("--seed", type=_seed, default=0, help="random seed, >= 0 (default: %(default)s)")
-    propose.add_argument(
-        "--density", type=_factor("--density"), help="density factor over the style's own (e.g. 1.5)"
-    )
-    propose.add_argument(
-        "--spacing", type=_positive("--spacing"), help="in-row spacing of tree rows and grids [m]"
-    )
-    propose.add_argument("--mix", help="class mix, e.g. large_tree=0.5,small_tree=0.3,shrub=0.2")
-    propose.add_argument("--out", type=Path, required=True, help="output folder")
-    propose.add_argument("--resolution", type=_positive("--resolution"), help="metres per pixel")
+    _add_proposal_arguments(propose)
     propose.add_argument(
         "--proposals",
         type=_count("--proposals"),
         default=1,
         help="style proposals kept side by side, seeds seed … seed+K−1 (default: %(default)s)",
     )
-    vlm = propose.add_argument_group("VLM backends (pip install 'greenscapes[vlm]'; see the README)")
-    vlm.add_argument(
-        "--backend",
-        choices=("offline", "gemini", "openai"),
-        default="offline",
-        help="who paints the proposal (default: %(default)s)",
+    design = sub.add_parser(
+        "design",
+        parents=[common, writes, existing],
+        help="the main job: propose, repair, score and refine a layout with CMA-ES toward an objective",
     )
-    vlm.add_argument("--image-model", help="image-editing model (gemini default: gemini-2.5-flash-image)")
-    vlm.add_argument("--annotation-model", help="model of the box / dot / viewpoint passes")
-    vlm.add_argument("--base-url", help="endpoint, e.g. http://localhost:11434/v1 for a local server")
-    vlm.add_argument(
-        "--openai-image-edit",
-        action="store_true",
-        default=None,
-        help="the OpenAI-compatible endpoint implements /images/edits: let it paint",
+    _add_proposal_arguments(design, prior_help="'existing' (refine the mapped trees), 'random' (the "
+                            "style's plants placed at random: the paper's random initialisation) or a "
+                            "tree inventory (GeoJSON / CSV)")  # fmt: skip
+    goal = design.add_mutually_exclusive_group()
+    goal.add_argument(
+        "--preset", default="targets", help="objective preset (greenscapes presets; default: %(default)s)"
     )
-    vlm.add_argument("--vlm-timeout", type=_positive("--vlm-timeout"), help="per-request timeout [s] (60)")
-    vlm.add_argument("--vlm-attempts", type=_count("--vlm-attempts"), help="attempts per pass (3)")
-    vlm.add_argument(
-        "--vlm-config", type=Path, help="VLM config file (default: ~/.config/greenscapes/vlm.toml)"
-    )
-    propose.add_argument(
-        "--margin", type=_non_negative, default=SiteConfig().margin_m, help="context kept around the lot [m]"
-    )
-
+    goal.add_argument("--objective", type=Path, help="objective TOML file (see the presets for the form)")
+    design.add_argument("--generations", type=_count("--generations"), default=100,
+                        help="CMA-ES generations G (default: %(default)s)")  # fmt: skip
+    design.add_argument("--sigma0", type=_factor("--sigma0"), default=0.5, help="initial step (default: 0.5)")
+    design.add_argument("--executor", choices=("serial", "processes", "dask"), default="processes",
+                        help="where candidates are scored (default: %(default)s, every core)")  # fmt: skip
+    design.add_argument("--workers", type=_count("--workers"), help="worker processes (default: every core)")
+    design.add_argument("--scheduler", help="address of a running Dask scheduler (with --executor dask)")
+    design.add_argument("--resume", type=Path, help="continue the killed run whose --out this is")
     evaluate = sub.add_parser(
         "evaluate",
         parents=[common, writes],
@@ -237,6 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--date", help="sun path date YYYY-MM-DD (default: the summer solstice)")
 
     sub.add_parser("styles", parents=[common], help="list the style templates")
+    sub.add_parser("presets", parents=[common], help="list the objective presets of 'design'")
 
     species = sub.add_parser("species", parents=[common], help="list the species library (or show one)")
     species.add_argument("--json", action="store_true", help="print the library as JSON")
@@ -283,8 +335,12 @@ def _point(option: str, text: str | None) -> tuple[float, float] | None:
 
 
 def _print_metrics(metrics: dict[str, Any]) -> None:
+    """The metrics tables of ``evaluate``; an absent metric (None) prints as "—"."""
     from rich.console import Console
     from rich.table import Table
+
+    def num(value: float | None, spec: str) -> str:
+        return "—" if value is None else format(value, spec)
 
     keys = ("svf", "skyline_flatness", "skyline_periodicity", "skyline_fit")
     table = Table(title=f"views of {metrics['instances']} instances")
@@ -292,16 +348,19 @@ def _print_metrics(metrics: dict[str, Any]) -> None:
     for key in keys:
         table.add_column(key, justify="right")
     for v in metrics["viewpoints"]:
-        table.add_row(str(v["index"]), *(f"{v[k]:.3f}" for k in keys))
-    table.add_row("mean", *(f"{metrics[k]:.3f}" for k in keys), style="bold")
+        table.add_row(str(v["index"]), *(num(v.get(k), ".3f") for k in keys))
+    table.add_row("mean", *(num(metrics.get(k), ".3f") for k in keys), style="bold")
     console = Console()
     console.print(table)
     scene = Table(title="scene", show_header=False)
-    scene.add_row("path shade (mean over the sun hours)", f"{metrics['path_shade']:.3f}")
-    scene.add_row("shaded fraction of the paths", f"{metrics['shaded_fraction']:.3f}")
-    scene.add_row("acoustic excess attenuation (energy mean), dB", f"{metrics['acoustic_db']:.2f}")
-    scene.add_row("receivers, dB", " ".join(f"{r['attenuation_db']:.1f}" for r in metrics["receivers"]))
-    scene.add_row("biomass, kg", f"{metrics['biomass_kg']:,.0f}")
+    scene.add_row("path shade (mean over the sun hours)", num(metrics.get("path_shade"), ".3f"))
+    scene.add_row("shaded fraction of the paths", num(metrics.get("shaded_fraction"), ".3f"))
+    scene.add_row("acoustic excess attenuation (mean over the receivers), dB",
+                  num(metrics.get("acoustic_db_mean"), ".2f"))  # fmt: skip
+    scene.add_row("acoustic excess attenuation (energy mean), dB", num(metrics.get("acoustic_db"), ".2f"))
+    receivers = " ".join(num(r["attenuation_db"], ".1f") for r in metrics["receivers"])
+    scene.add_row("receivers, dB", receivers or "—")
+    scene.add_row("biomass, kg", num(metrics.get("biomass_kg"), ",.0f"))
     console.print(scene)
 
 
@@ -362,33 +421,7 @@ def _run(args: argparse.Namespace) -> int:
             print(f"wrote {args.out}")
         return 0
     if args.command == "propose":
-        from greenscapes.layout.styles import parse_mix
-        from greenscapes.layout.vlm_config import VlmSettings
-
-        if not (args.prompt or args.sketch or args.boxes or args.prior):
-            raise ConfigError("propose: give --prompt, --sketch, --boxes or --prior")
-        vlm = VlmSettings(
-            backend=args.backend,
-            image_model=args.image_model,
-            annotation_model=args.annotation_model,
-            base_url=args.base_url,
-            image_edit=args.openai_image_edit,
-            timeout_s=args.vlm_timeout,
-            attempts=args.vlm_attempts,
-            config_file=args.vlm_config,
-        )
-        request = pipeline.ProposeRequest(
-            prompt=args.prompt,
-            seed=args.seed,
-            sketch=args.sketch,
-            boxes=args.boxes,
-            prior=args.prior,
-            density_factor=args.density,
-            spacing_m=args.spacing,
-            mix=parse_mix(args.mix) if args.mix else None,
-            proposals=args.proposals,
-            vlm=vlm,
-        )
+        request = _propose_request(args)
         config = SiteConfig(margin_m=args.margin, resolution_m=args.resolution, existing_trees=args.existing)
         records = pipeline.run_propose(
             args.file, args.lot, request, args.out, config, overwrite=args.overwrite, progress=progress
@@ -397,6 +430,14 @@ def _run(args: argparse.Namespace) -> int:
             for i, record in enumerate(records, start=1):
                 _print_proposal(record, f"proposal {i}: " if len(records) > 1 else "")
             print(f"wrote {args.out}")
+        return 0
+    if args.command == "design":
+        return _design(args, progress)
+    if args.command == "presets":
+        from greenscapes.optimize.objective import presets
+
+        for objective in presets().values():
+            print(f"{objective.name:14s} {objective.summary}")
         return 0
     if args.command == "evaluate":
         evaluation = pipeline.EvaluateRequest(
@@ -435,6 +476,53 @@ def _run(args: argparse.Namespace) -> int:
             _print_species(args.json)
         return 0
     raise AssertionError(f"unhandled command {args.command}")  # pragma: no cover
+
+
+def _design(args: argparse.Namespace, progress: Any) -> int:
+    from greenscapes.optimize.objective import load_objective, preset
+    from greenscapes.optimize.refine import RefineConfig
+    from greenscapes.pipeline.design import DesignRequest, run_design
+
+    if args.scheduler and args.executor != "dask":
+        raise ConfigError("--scheduler needs --executor dask")
+    objective = load_objective(args.objective) if args.objective else preset(args.preset)
+    request = DesignRequest(
+        propose=_propose_request(args),
+        objective=objective,
+        refine=RefineConfig(generations=args.generations, sigma0=args.sigma0, seed=args.seed),
+        executor=args.executor,
+        workers=args.workers,
+        scheduler=args.scheduler,
+    )
+    config = SiteConfig(margin_m=args.margin, resolution_m=args.resolution, existing_trees=args.existing)
+    record = run_design(args.file, args.lot, request, args.out, config, args.overwrite, args.resume, progress)
+    if not args.quiet:
+        _print_design(record)
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _print_design(record: dict[str, Any]) -> None:
+    """The prior vs refined table: every term's metric, the cost."""
+    from rich.console import Console
+    from rich.table import Table
+
+    objective = record["objective"]
+    table = Table(title=f"objective {objective['name']}: prior vs refined")
+    for col in ("term", "metric", "mode", "target", "prior", "refined"):
+        table.add_column(col, justify="left" if col in ("term", "metric", "mode") else "right")
+    for name, term in objective["terms"].items():
+        metric = term["metric"]
+        values = [record[k]["metrics"].get(metric) for k in ("prior", "refined")]
+        target = "—" if term["target"] is None else f"{term['target']:g}"
+        table.add_row(name, metric, term["mode"], target, *(_format_metric(v) for v in values))
+    table.add_row("cost", "", "", "", f"{record['prior']['cost']:.4g}", f"{record['refined']['cost']:.4g}",
+                  style="bold")  # fmt: skip
+    Console().print(table)
+
+
+def _format_metric(value: float | None) -> str:
+    return "—" if value is None else f"{value:,.3f}" if abs(value) < 100 else f"{value:,.0f}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

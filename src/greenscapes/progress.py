@@ -41,6 +41,11 @@ class Progress:
             f"greenscapes: {what}{detail} in {time.perf_counter() - t0:.1f} s", file=self.stream, flush=True
         )
 
+    def line(self, text: str) -> None:
+        """One progress line (a generation of a long search, say)."""
+        if self.enabled:
+            print(f"greenscapes: {text}", file=self.stream, flush=True)
+
 
 #: A Progress that reports nothing, for library calls.
 QUIET = Progress(enabled=False)

@@ -5,7 +5,7 @@ species (index into the :class:`~greenscapes.plants.species.SpeciesLibrary`), at
 z = [a, b, c, k_shade, k_bio, k_ac] and its scale multipliers (s_xy, s_z) relative to the initial
 vector z₀ (z = z₀ with a, b multiplied by s_xy and c by s_z). The static part (site, masks,
 viewpoints, library) is shared, never copied, by the scenes derived with :meth:`Scene.with_scales`
-and :meth:`Scene.with_species`.
+and :meth:`Scene.substituted`.
 
 Initial sizes from a detected crown radius r: the species is drawn within the class from the
 prior weights π_j (seeded), and the species' mean vector is scaled isometrically so that its mean
@@ -99,9 +99,27 @@ class Scene:
             self, scale=np.clip(np.asarray(scale, dtype=float).reshape(-1, 2), MIN_SCALE, MAX_SCALE)
         )
 
-    def with_species(self, species: np.ndarray, z0: np.ndarray) -> Scene:
-        """A new scene with substituted species and their initial vectors; static part shared."""
-        return replace(self, species=np.asarray(species, dtype=np.int64), z0=np.asarray(z0, dtype=float))
+    def substituted(self, species: np.ndarray, scale: np.ndarray) -> Scene:
+        """A new scene with other species and scale multipliers; static part shared.
+
+        The one entry point of species substitution: z₀ becomes the new species' mean vector
+        μ_j (never a caller's absolute z, which would apply the scales twice), ``scale`` is taken
+        as given (the optimiser bounds it; no silent clipping), and every species must belong to
+        its instance's class.
+
+        Raises
+        ------
+        ValueError
+            A species of another class, or a scale that is not finite and > 0.
+        """
+        lib = self.static.library
+        species = np.asarray(species, dtype=np.int64).reshape(len(self))
+        scale = np.asarray(scale, dtype=float).reshape(len(self), 2)
+        if (lib.class_index[species] != self.cls).any():
+            raise ValueError("a substituted species must belong to its instance's class")
+        if not (np.isfinite(scale) & (scale > 0)).all():
+            raise ValueError("scale multipliers must be finite and > 0")
+        return replace(self, species=species, z0=lib.mu[species].copy(), scale=scale)
 
 
 def draw_species(library: SpeciesLibrary, cls: np.ndarray, rng: np.random.Generator) -> np.ndarray:

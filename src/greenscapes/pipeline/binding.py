@@ -39,7 +39,7 @@ def site_binding(loaded: LoadedSite, out_dir: Path) -> dict[str, Any]:
         "file": _DEMO if demo else str(site.source.resolve()),
         "file_relative": None if demo else os.path.relpath(site.source.resolve(), out_dir.resolve()),
         "sha256": sha256_file(site.source),
-        "lot": str(lot_file) if lot_file else site.lot_id,
+        "lot": str(lot_file) if lot_file else _lot_to_reload(loaded),
         "lot_id": site.lot_id,
         "lot_name": site.lot_name,
         "config": {
@@ -51,6 +51,15 @@ def site_binding(loaded: LoadedSite, out_dir: Path) -> dict[str, Any]:
     if lot_file:
         record["lot_sha256"] = sha256_file(lot_file)
     return record
+
+
+def _lot_to_reload(loaded: LoadedSite) -> str | None:
+    """What ``--lot`` reloads the same lot: its OSM id, else the tag that chose it, else nothing
+    (the default lot; a GeoJSON site's features have no OSM id)."""
+    spec, lot_id = loaded.lot_spec, loaded.site.lot_id
+    if lot_id.startswith(("way/", "relation/")):
+        return lot_id
+    return f"{spec.tag[0]}={spec.tag[1]}" if spec.tag else None
 
 
 @dataclass(frozen=True)
@@ -117,7 +126,7 @@ def resolve_site(
         if config["existing_trees"] not in EXISTING_TREE_MODES:
             raise ValueError(config["existing_trees"])
         path = _site_file(layout, record, site)
-        recorded_lot = str(record["lot"])
+        recorded_lot = None if record["lot"] is None else str(record["lot"])
         margin = float(config["margin_m"])
         resolution = float(config["resolution_m"])
     except (KeyError, TypeError, ValueError):
@@ -127,7 +136,7 @@ def resolve_site(
     if margin_m is not None and margin_m != margin:
         raise InputError(f"{layout}: was designed with --margin {margin:g}, not {margin_m:g}")
     if "lot_sha256" in record:
-        lot_file = Path(recorded_lot)
+        lot_file = Path(str(recorded_lot))
         if not lot_file.is_file() or sha256_file(lot_file) != record["lot_sha256"]:
             raise InputError(f"{layout}: its lot polygon file {lot_file} is missing or has changed")
     return BoundSite(path, recorded_lot, SiteConfig(margin_m=margin, resolution_m=resolution,

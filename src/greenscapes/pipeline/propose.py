@@ -25,6 +25,7 @@ from greenscapes.progress import QUIET, Progress
 from greenscapes.site.raster import Masks, conditioning_image
 
 if TYPE_CHECKING:
+    from greenscapes.layout.context import SiteContext
     from greenscapes.layout.repair import RepairField
     from greenscapes.layout.styles import Resolution as StyleResolution
     from greenscapes.layout.vlm_config import Backend
@@ -53,8 +54,14 @@ class ProposeRequest:
 
     @property
     def styled(self) -> bool:
-        """Whether the proposal comes from a style (not from a sketch, boxes or the existing trees)."""
-        return self.sketch is None and self.boxes is None and self.prior is None
+        """Whether the proposal comes from a style (not from a sketch, boxes or the standing trees;
+        ``prior="random"`` takes the style's class counts and sizes, placed at random)."""
+        return self.sketch is None and self.boxes is None and self.prior in (None, RANDOM_PRIOR)
+
+
+#: ``--prior random``: the style's plants placed uniformly on the planting mask (the method paper's
+#: random initialisation), then repaired.
+RANDOM_PRIOR = "random"
 
 
 def _read_sketch(path: Path, shape: tuple[int, int]) -> np.ndarray:
@@ -101,6 +108,7 @@ def _styled_proposals(
     warn: Callable[[str], None],
 ) -> list[_Proposed]:
     """K proposals of the prompt's resolved style from the offline engine or a VLM backend."""
+    from greenscapes.layout.procedural import paint
     from greenscapes.layout.vlm import ProposalInputs, make_proposer, propose_many
 
     masks = loaded.masks
@@ -109,6 +117,10 @@ def _styled_proposals(
     out = []
     for candidate in propose_many(make_proposer(backend, warn), inputs, request.seed, request.proposals):
         instances, dropped = _on_grass(candidate.instances, masks)
+        image = candidate.image
+        if request.prior == RANDOM_PRIOR:
+            instances = _placed_at_random(instances, inputs.context, int(candidate.record["seed"]))
+            image = paint(base, masks.editable, instances)
         used = candidate.record["backend"]
         record = {
             "seed": candidate.record["seed"],
@@ -120,8 +132,16 @@ def _styled_proposals(
             "dropped_off_grass": dropped,
         }
         source = f"style:{style.name}" if used == "offline" else f"{used}:style:{style.name}"
-        out.append(_Proposed(candidate.image, instances, source, record, candidate.viewpoints))
+        source += ":random" if request.prior == RANDOM_PRIOR else ""
+        out.append(_Proposed(image, instances, source, record, candidate.viewpoints))
     return out
+
+
+def _placed_at_random(instances: Instances, ctx: SiteContext, seed: int) -> Instances:
+    """The same classes and sizes at points drawn uniformly over the planting mask."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x52_41_4E_44]))  # "RAND"
+    xy = ctx.sample_planting(rng, len(instances))
+    return Instances(instances.cls, ctx.grid.world_to_pixel(xy), instances.radius_px)
 
 
 def _given_instances(request: ProposeRequest, loaded: LoadedSite, base: np.ndarray) -> _Proposed:
@@ -257,8 +277,9 @@ def _check_request(request: ProposeRequest, config: SiteConfig) -> None:
     """Refuse combinations that would drop part of the request without a word."""
     if request.proposals < 1:
         raise ConfigError(f"--proposals must be at least 1, got {request.proposals}")
+    prior = None if request.prior == RANDOM_PRIOR else request.prior
     given = [name for name, v in (("--sketch", request.sketch), ("--boxes", request.boxes),
-                                  ("--prior", request.prior)) if v is not None]  # fmt: skip
+                                  ("--prior", prior)) if v is not None]  # fmt: skip
     if len(given) > 1:
         raise ConfigError(f"give one of {', '.join(given)}, not several")
     if not request.styled and (request.proposals > 1 or request.vlm.backend != "offline"):
@@ -270,11 +291,91 @@ def _check_request(request: ProposeRequest, config: SiteConfig) -> None:
             f"--prompt is not used with {given[0]}, which gives the plants itself; drop --prompt, or drop "
             f"{given[0]} to plant the prompt's style (around the mapped trees: --existing keep)"
         )
-    if request.prior is not None and config.existing_trees != "keep":
+    if prior is not None and config.existing_trees != "keep":
         raise ConfigError(
             f"--prior {request.prior} scores the standing trees as they are; it needs --existing keep, "
             f"not {config.existing_trees}"
         )
+
+
+@dataclass(frozen=True)
+class Proposals:
+    """What proposing made: the loaded site, its conditioning image, the backend and the built
+    proposals (repaired scenes with their records)."""
+
+    loaded: LoadedSite
+    base: np.ndarray
+    backend: Backend | None
+    built: list[_Built]
+    inventory: Path | None
+
+
+def make_proposals(
+    path: Path | None,
+    lot: str | None,
+    request: ProposeRequest,
+    config: SiteConfig,
+    warn: Callable[[str], None] | None = None,
+    progress: Progress = QUIET,
+    check: Callable[[], None] | None = None,
+) -> Proposals:
+    """Check the request, read the site and the inputs, propose and repair (``propose`` and
+    ``design`` alike). ``check`` runs the caller's own checks after the request's and before the
+    site is read."""
+    from greenscapes.layout.repair import RepairField
+    from greenscapes.layout.styles import resolve_style
+    from greenscapes.layout.viewpoints import choose_viewpoints
+    from greenscapes.layout.vlm_config import resolve_backend
+
+    _check_request(request, config)
+    if check is not None:
+        check()
+    backend = resolve_backend(request.vlm) if request.styled else None
+    resolution = None
+    if request.styled:
+        resolution = resolve_style(request.prompt, request.density_factor, request.spacing_m, request.mix)
+    inventory = Path(request.prior) if request.prior not in (None, "existing", RANDOM_PRIOR) else None
+    with progress.step("site and inputs read") as info:  # every input is checked in this step
+        loaded = load_site(path, lot, config, inventory)
+        base = conditioning_image(loaded.masks)
+        given = None if resolution else [_given_instances(request, loaded, base)]
+        info["detail"] = loaded.describe()
+    with progress.step("proposed") as info:
+        if resolution is not None:
+            given = _styled_proposals(request, resolution, loaded, base, backend, warn or _warn_stderr)
+        assert given is not None
+        viewpoints = choose_viewpoints(loaded.site, loaded.masks)
+        # the repair field depends on the site only: built once for all K proposals
+        field = RepairField.from_masks(loaded.masks)
+        built = [_build(p, loaded, request, viewpoints, field) for p in given]
+        info["detail"] = ", ".join(f"{len(b.scene)} plants" for b in built)
+    return Proposals(loaded, base, backend, built, inventory)
+
+
+def write_proposals(stage: Path, made: Proposals, request: ProposeRequest, config: SiteConfig,
+                    out_dir: Path, command: str) -> dict[str, Any]:  # fmt: skip
+    """The site files, each proposal's files and the manifest into ``stage`` (the staging folder
+    of ``out_dir``); returns the manifest record."""
+    loaded, built = made.loaded, made.built
+    folders = [""] if len(built) == 1 else [f"proposal_{i}" for i in range(1, len(built) + 1)]
+    write_site(stage, loaded)
+    binding = site_binding(loaded, out_dir)
+    for name, b in zip(folders, built, strict=True):
+        (stage / name).mkdir(exist_ok=True)
+        _write_proposal(stage / name, b, loaded, made.base, binding)
+    if len(built) > 1:
+        write_json(
+            stage / "proposals.json",
+            {"proposals": [_summary_row(n, b.record) for n, b in zip(folders, built, strict=True)]},
+        )
+    inputs = [loaded.site.source, *([made.inventory] if made.inventory else [])]
+    inputs += [p for p in (request.sketch, request.boxes) if p is not None]
+    record = manifest(command, {"request": request, "site": config}, inputs, seed=request.seed)
+    record["site"] = binding
+    if request.styled:
+        record["proposer"] = made.backend.describe() if made.backend else {"backend": "offline"}
+        record["proposals"] = [b.record["proposer"] for b in built]
+    return record
 
 
 def run_propose(
@@ -298,51 +399,8 @@ def run_propose(
     an inventory file) makes the standing trees the whole layout. Returns the proposal records
     (proposal.json).
     """
-    from greenscapes.layout.repair import RepairField
-    from greenscapes.layout.styles import resolve_style
-    from greenscapes.layout.viewpoints import choose_viewpoints
-    from greenscapes.layout.vlm_config import resolve_backend
-
     check_output_dir(out_dir, "propose", overwrite)
-    _check_request(request, config)
-    backend = resolve_backend(request.vlm) if request.styled else None
-    resolution = None
-    if request.styled:
-        resolution = resolve_style(request.prompt, request.density_factor, request.spacing_m, request.mix)
-    inventory = Path(request.prior) if request.prior not in (None, "existing") else None
-    with progress.step("site and inputs read") as info:  # every input is checked in this step
-        loaded = load_site(path, lot, config, inventory)
-        base = conditioning_image(loaded.masks)
-        given = None if resolution else [_given_instances(request, loaded, base)]
-        info["detail"] = loaded.describe()
-    with progress.step("proposed") as info:
-        if resolution is not None:
-            given = _styled_proposals(request, resolution, loaded, base, backend, warn or _warn_stderr)
-        assert given is not None
-        proposals = given
-        viewpoints = choose_viewpoints(loaded.site, loaded.masks)
-        # the repair field depends on the site only: built once for all K proposals
-        field = RepairField.from_masks(loaded.masks)
-        built = [_build(p, loaded, request, viewpoints, field) for p in proposals]
-        info["detail"] = ", ".join(f"{len(b.scene)} plants" for b in built)
-    folders = [""] if len(built) == 1 else [f"proposal_{i}" for i in range(1, len(built) + 1)]
+    made = make_proposals(path, lot, request, config, warn, progress)
     with staged_output(out_dir, "propose", overwrite) as stage, progress.step("files written"):
-        write_site(stage, loaded)
-        binding = site_binding(loaded, out_dir)
-        for name, b in zip(folders, built, strict=True):
-            (stage / name).mkdir(exist_ok=True)
-            _write_proposal(stage / name, b, loaded, base, binding)
-        if len(built) > 1:
-            write_json(
-                stage / "proposals.json",
-                {"proposals": [_summary_row(n, b.record) for n, b in zip(folders, built, strict=True)]},
-            )
-        inputs = [loaded.site.source, *([inventory] if inventory else [])]
-        inputs += [p for p in (request.sketch, request.boxes) if p is not None]
-        record = manifest("propose", {"request": request, "site": config}, inputs, seed=request.seed)
-        record["site"] = binding
-        if request.styled:
-            record["proposer"] = backend.describe() if backend else {"backend": "offline"}
-            record["proposals"] = [b.record["proposer"] for b in built]
-        write_json(stage / "manifest.json", record)
-    return [b.record for b in built]
+        write_json(stage / "manifest.json", write_proposals(stage, made, request, config, out_dir, "propose"))
+    return [b.record for b in made.built]

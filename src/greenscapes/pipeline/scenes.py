@@ -7,7 +7,7 @@ import numpy as np
 
 from greenscapes.layout.repair import RepairField, RepairResult, Standing, repair
 from greenscapes.pipeline.site import LoadedSite
-from greenscapes.scene import Scene, StaticScene, build_scene
+from greenscapes.scene import MAX_SCALE, MIN_SCALE, Scene, StaticScene, build_scene, draw_species
 from greenscapes.site.raster import conditioning_image
 
 
@@ -22,17 +22,25 @@ def repaired_scene(
 ) -> tuple[Scene, RepairResult]:
     """Repair new plants ((n, 2) centres [m], (n,) crown radii [m], (n,) classes) with the site's
     repair ``field`` around the trees kept standing, and build the scene of both: the kept new
-    plants first (species drawn with ``seed``), then the standing trees (``existing``)."""
+    plants first (species drawn with ``seed`` before the repair, which checks the crowns at the
+    sizes the scene gives them), then the standing trees (``existing``)."""
     kept = loaded.kept
-    fixed = repair(xy_m, radius_m, cls, field, standing=Standing(kept.xy_m, kept.radius_m, kept.cls))
+    lib = static.library
+    cls = np.asarray(cls, np.int64)
+    # species first, so that the repair checks the crowns the scene will have: a detected radius
+    # outside the species' scale range [MIN_SCALE, MAX_SCALE] is drawn at the range's edge
+    drawn = draw_species(lib, cls, np.random.default_rng(seed))
+    mean_r = 0.5 * (lib.mu[drawn, 0] + lib.mu[drawn, 1])
+    radius = np.clip(np.asarray(radius_m, float) / mean_r, MIN_SCALE, MAX_SCALE) * mean_r
+    fixed = repair(xy_m, radius, cls, field, standing=Standing(kept.xy_m, kept.radius_m, kept.cls))
     n_new = int(np.count_nonzero(fixed.kept))
     scene = build_scene(
         np.vstack([fixed.xy_m[fixed.kept], kept.xy_m]),
-        np.concatenate([np.asarray(radius_m, float)[fixed.kept], kept.radius_m]),
-        np.concatenate([np.asarray(cls, np.int64)[fixed.kept], kept.cls]),
+        np.concatenate([radius[fixed.kept], kept.radius_m]),
+        np.concatenate([cls[fixed.kept], kept.cls]),
         static,
         seed,
-        species=np.concatenate([np.full(n_new, -1, dtype=np.int64), kept.species]),
+        species=np.concatenate([drawn[fixed.kept], kept.species]),
         existing=np.arange(n_new + len(kept)) >= n_new,
     )
     return scene, fixed

@@ -60,11 +60,13 @@ def _best_species(
     log_norm: np.ndarray,
     species_class: np.ndarray,
     proposal_class: np.ndarray,
+    allowed: np.ndarray,
     tau_sq: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per proposal: (best qualifying species or −1, nearest allowed species, its d²).
 
-    A class of −1 for a proposal lets every species compete. Ties go to the lower index.
+    A class of −1 for a proposal lets every species of ``allowed[i]`` compete. Ties go to the
+    lower index.
     """
     n, dims = z.shape
     best = np.full(n, -1, dtype=np.int64)
@@ -73,7 +75,7 @@ def _best_species(
     for i in range(n):
         best_score = -np.inf
         for j in range(mu.shape[0]):
-            if proposal_class[i] >= 0 and species_class[j] != proposal_class[i]:
+            if not allowed[i, j] or (proposal_class[i] >= 0 and species_class[j] != proposal_class[i]):
                 continue
             d2 = 0.0
             for k in range(dims):
@@ -95,6 +97,7 @@ def assign(
     z: np.ndarray,
     class_index: np.ndarray | None = None,
     tau: float = TAU_DEFAULT,
+    allowed: np.ndarray | None = None,
 ) -> Assignment:
     """Substitute each proposal by a species (see the module docstring).
 
@@ -109,6 +112,10 @@ def assign(
         compete for every proposal.
     tau
         Mahalanobis threshold.
+    allowed
+        (n, J) bool: the species each proposal may take besides the class rule (e.g. those that
+        can carry the instance's size); every proposal needs at least one allowed species of its
+        class. ``None``: all.
     """
     z = np.ascontiguousarray(z, dtype=float).reshape(-1, 6)
     n = len(z)
@@ -116,9 +123,12 @@ def assign(
         np.full(n, -1, dtype=np.int64) if class_index is None else np.asarray(class_index, dtype=np.int64)
     )
     log_norm = np.log(lib.weight) - np.sum(np.log(lib.sigma), axis=1)
+    ok = np.ones((n, len(lib)), dtype=np.bool_) if allowed is None else np.asarray(allowed, dtype=np.bool_)
     best, nearest, nearest_d2 = _best_species(
-        z, lib.mu, 1.0 / lib.sigma, log_norm, lib.class_index.astype(np.int64), classes, tau * tau
+        z, lib.mu, 1.0 / lib.sigma, log_norm, lib.class_index.astype(np.int64), classes, ok, tau * tau
     )
+    if (nearest < 0).any():
+        raise ValueError("a proposal has no allowed species of its class")
     projected = best < 0
     species = np.where(projected, nearest, best)
     diff = (z - lib.mu[species]) / lib.sigma[species]

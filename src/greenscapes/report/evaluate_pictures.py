@@ -7,6 +7,7 @@ without metadata, so the same evaluation gives the same bytes.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -63,9 +64,9 @@ def evaluate_pictures(
     v = result.values
     title = f"biomass {v['biomass_kg']:,.0f} kg in {len(scene)} plants"
     path_shade_picture(result.shade, scene, stage / "path_shade.png", title=title)
-    mean = v.get("acoustic_db_mean")
+    mean = v.get("acoustic_db_mean")  # None: no receivers (NaN, not the mean of nothing)
     acoustic_slice_picture(result.acoustic, stage / "acoustic.png",
-                           arithmetic_mean_db=None if mean is None else float(mean))  # fmt: skip
+                           arithmetic_mean_db=math.nan if mean is None else float(mean))  # fmt: skip
 
 
 def _eye_title(i: int, azimuth_deg: float, view: dict[str, float]) -> str:

@@ -32,7 +32,7 @@ if TYPE_CHECKING:
     import trimesh
 
 
-def _pyplot() -> ModuleType:
+def pyplot() -> ModuleType:
     """matplotlib.pyplot on the Agg backend, imported on first use."""
     import matplotlib
 
@@ -73,7 +73,7 @@ def plot_species_kernels(lib: SpeciesLibrary, highlight: int | None, path: Path)
     """All kernels as 2-σ ellipses in the PCA plane, coloured by class, one highlighted."""
     from matplotlib.patches import Ellipse
 
-    plt = _pyplot()
+    plt = pyplot()
     centres, cov, explained = kernel_pca(lib)
     fig, ax = plt.subplots(figsize=(8, 6.5), dpi=110)
     for j, sp in enumerate(lib.species):
@@ -110,7 +110,7 @@ def render_mesh(mesh: trimesh.Trimesh, path: Path, title: str = "", elevation_de
     import trimesh
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    plt = _pyplot()
+    plt = pyplot()
     tris = mesh.triangles
     assert isinstance(mesh.visual, trimesh.visual.ColorVisuals)
     colours = mesh.visual.face_colors[:, :3] / 255.0

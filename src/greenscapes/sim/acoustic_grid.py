@@ -103,7 +103,11 @@ class AcousticConfig:
     source_height_m, receiver_height_m
         Height of the source (a tyre/road contact, 0.5 m) and of the receivers (ears, 2 m) [m].
     n_receivers
-        Receivers along the paths in the lot.
+        Receivers along the paths in the lot (fewer when the lot has too little room; ``acoustics``
+        module docstring).
+    min_source_distance_m
+        Least horizontal distance of a receiver from the source [m]: 15 m (METHODS, "Acoustic
+        exposure": a receiver at the kerb measures the road, not the planting).
     rtol
         First stop test of conjugate gradients (``acoustics`` module docstring): the residual at
         most ``rtol`` times the initial residual ‖q − A·Ē_free‖: 10⁻³ (acoustic_db exact to 10⁻⁴ dB
@@ -134,6 +138,7 @@ class AcousticConfig:
     source_height_m: float = 0.5
     receiver_height_m: float = 2.0
     n_receivers: int = 8
+    min_source_distance_m: float = 15.0
     rtol: float = 1e-3
     receiver_tol_db: float = 0.05
     max_iterations: int = 500
@@ -147,7 +152,7 @@ class AcousticConfig:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"acoustics: {name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("margin_m", "air_absorption_db_per_km", "anisotropy"):
+        for name in ("margin_m", "air_absorption_db_per_km", "anisotropy", "min_source_distance_m"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"acoustics: {name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("leaf_absorption", "diffusion_weight", "scatter_loss"):

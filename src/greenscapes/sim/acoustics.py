@@ -10,8 +10,16 @@ q = Q/h³ [J/m³] in the voxel containing x_s, so Σ_voxels h³·λ·Ē + (bound
 
 Excess attenuation at receiver r: ΔL_r = −10·log10(Ē_with(r)/Ē_free(r)) [dB], Ē at the receiver by
 trilinear interpolation of the voxel-centred field, "free" the same grid, source, buildings and
-boundaries without vegetation. ``acoustic_db`` = −10·log10(Σ_r Ē_with(r) / Σ_r Ē_free(r)), the
-attenuation of the energy mean over the receivers.
+boundaries without vegetation. Two means over the R receivers:
+
+- ``attenuation_db_mean`` = (1/R)·Σ_r ΔL_r, the arithmetic mean of the receivers' ΔL (the objective's
+  term, METHODS "Acoustic exposure": every receiver counts alike);
+- ``acoustic_db`` = −10·log10(Σ_r Ē_with(r) / Σ_r Ē_free(r)), the attenuation of the energy mean,
+  i.e. of the summed exposure; it is dominated by the loudest receivers (those nearest the source)
+  and says little about what the planting does for the others.
+
+Both are NaN when there are no receivers (the :class:`~greenscapes.evaluate.Evaluator` reports them
+as absent).
 
 Site set-up (:class:`AcousticModel`, once per site):
 
@@ -22,10 +30,20 @@ Site set-up (:class:`AcousticModel`, once per site):
 - domain: the bounding box of the lot and the source, grown by ``margin_m``, clipped to the site
   bounds; ``height_m`` high;
 - buildings: voxels whose column centre lies inside a footprint and whose centre is below its height;
-- receivers: ``n_receivers`` points at ``receiver_height_m`` by farthest-point sampling over the
-  centres of the path pixels inside the lot (outside buildings; all lot pixels if fewer path pixels
-  than receivers): the first is the pixel nearest the source, each next one the pixel farthest from
-  those chosen (ties: the first in raster order) — deterministic and evenly spread over the network;
+- receivers: ``n_receivers`` points at ``receiver_height_m`` where people listen, by farthest-point
+  sampling over candidate pixel centres (:func:`_receivers_xy`). The candidates are the path pixels
+  inside the lot, outside buildings and at least ``min_source_distance_m`` (15 m) horizontally from
+  the source point and, for the default source, from the centrelines of the roads it stands for
+  (:func:`source_roads`; METHODS: a receiver at the kerb measures the road, not the planting — a
+  path along the kerb 15 m down the road from the source point is still at the kerb). The first
+  receiver is the candidate nearest the source, each next one the candidate farthest from those
+  chosen (ties: the first in raster order) — deterministic and evenly spread over the network.
+  Fall-back when fewer than ``n_receivers`` path pixels qualify: the grass pixels of the lot
+  (``masks.editable``) under the same rules; when fewer than ``n_receivers`` of those qualify too,
+  the larger of the two candidate sets (paths on a tie) gives as many receivers as it has pixels —
+  fewer receivers, none for a lot that lies wholly within 15 m of the source (the acoustic metrics
+  are then absent). :attr:`AcousticModel.receiver_surface` says which: ``"paths"``, ``"grass"`` or
+  ``"none"`` (``"given"`` for :meth:`AcousticModel.from_grid`);
 - the free-field operator A_free and Ē_free in two stages: (1) PCG preconditioned by a smoothed-
   aggregation hierarchy (pyamg) with the constants as near-null space, stopped at the relative
   residual :data:`FREE_FIELD_RTOL`; (2) a second hierarchy with Ē_free itself as near-null space
@@ -129,7 +147,8 @@ class AcousticResult:
     attenuation_db
         (R,) excess attenuation ΔL_r = −10·log10(Ē_with/Ē_free) per receiver [dB].
     acoustic_db
-        −10·log10(Σ Ē_with / Σ Ē_free) over the receivers [dB].
+        −10·log10(Σ Ē_with / Σ Ē_free) over the receivers [dB], the attenuation of the energy mean
+        (NaN without receivers); :attr:`attenuation_db_mean` is the arithmetic mean of ΔL_r.
     receivers_m, source_m
         (R, 3) and (3,) positions, local metres.
     iterations
@@ -159,6 +178,18 @@ class AcousticResult:
     building_cover: np.ndarray
     extent_m: tuple[float, float, float, float]
 
+    @property
+    def attenuation_db_mean(self) -> float:
+        """(1/R)·Σ_r ΔL_r, the arithmetic mean of the receivers' excess attenuation [dB] (NaN without
+        receivers)."""
+        return mean_attenuation_db(self.attenuation_db)
+
+
+def mean_attenuation_db(attenuation_db: np.ndarray) -> float:
+    """The arithmetic mean of the receivers' ΔL [dB]; NaN for no receivers."""
+    a = np.asarray(attenuation_db, dtype=float)
+    return float(np.mean(a)) if a.size else math.nan
+
 
 @dataclass(frozen=True)
 class Transient:
@@ -185,8 +216,9 @@ class Transient:
     steps: int
 
 
-def road_source_xy(site: Site) -> tuple[float, float]:
-    """The default source (x, y) [m]: nearest point to the lot on the highest-ranked roads.
+def source_roads(site: Site) -> shapely.Geometry:
+    """The centrelines of the site's highest-ranked roads (:data:`ROAD_RANK`), which the default
+    source stands for.
 
     Raises
     ------
@@ -204,8 +236,19 @@ def road_source_xy(site: Site) -> tuple[float, float]:
         return ROAD_RANK.get((cls or "").removesuffix("_link"), OTHER_RANK)
 
     top = min(rank(r.road_class) for r in roads)
-    lines = shapely.union_all([r.geometry for r in roads if rank(r.road_class) == top])
-    point = nearest_points(lines, site.lot)[0]
+    return shapely.union_all([r.geometry for r in roads if rank(r.road_class) == top])
+
+
+def road_source_xy(site: Site) -> tuple[float, float]:
+    """The default source (x, y) [m]: nearest point to the lot on the highest-ranked roads
+    (:func:`source_roads`).
+
+    Raises
+    ------
+    InputError
+        The site has no road.
+    """
+    point = nearest_points(source_roads(site), site.lot)[0]
     return (float(point.x), float(point.y))
 
 
@@ -222,25 +265,106 @@ def _building_voxels(site: Site, grid: VoxelGrid) -> np.ndarray:
     return (z[:, None, None] < height[None]).ravel()
 
 
+#: Where the receivers stand, in order of preference (``acoustics`` module docstring).
+RECEIVER_SURFACES: tuple[str, ...] = ("paths", "grass")
+
+
 def _receivers_xy(
-    masks: Masks, source_xy: np.ndarray, n: int, blocked: np.ndarray, grid: VoxelGrid
-) -> np.ndarray:
-    """Farthest-point sampling over the path pixels in the lot (module docstring)."""
-    for candidates in (masks.paths & masks.lot, masks.lot):
-        rows, cols = np.nonzero(candidates)
+    masks: Masks,
+    source_xy: np.ndarray,
+    roads: shapely.Geometry | None,
+    config: AcousticConfig,
+    blocked: np.ndarray,
+    grid: VoxelGrid,
+) -> tuple[np.ndarray, str]:
+    """(R, 2) receiver points and the surface they stand on (module docstring): farthest-point
+    sampling over the free candidate pixels at least ``min_source_distance_m`` from the source
+    point and from the ``roads`` it stands for (None: the point only)."""
+    n, far = config.n_receivers, config.min_source_distance_m
+    if roads is not None:
+        shapely.prepare(roads)
+    pools: list[tuple[str, np.ndarray]] = []
+    for surface, mask in zip(RECEIVER_SURFACES, (masks.paths & masks.lot, masks.editable), strict=True):
+        rows, cols = np.nonzero(mask)
         xy = masks.grid.pixel_to_world_xy(np.column_stack([cols + 0.5, rows + 0.5]))
         keep = ~blocked[grid.flat_index(np.column_stack([xy, np.zeros(len(xy))]))]
-        xy = xy[keep]
-        if len(xy) >= n:
+        keep &= np.sum((xy - source_xy) ** 2, axis=1) >= far * far
+        if roads is not None and far > 0:
+            keep[keep] = ~shapely.dwithin(roads, shapely.points(xy[keep]), far)
+        pools.append((surface, xy[keep]))
+        if np.count_nonzero(keep) >= n:
             break
-    if len(xy) < n:
-        raise InputError(f"acoustics: the lot has fewer than {n} free pixels to place the receivers on")
+    surface, xy = max(pools, key=lambda pool: len(pool[1]))  # the first with the most on a tie
+    if len(xy) == 0:
+        return np.zeros((0, 2)), "none"
     chosen = [int(np.argmin(np.sum((xy - source_xy) ** 2, axis=1)))]
     dist = np.sum((xy - xy[chosen[0]]) ** 2, axis=1)
-    for _ in range(n - 1):
+    for _ in range(min(n, len(xy)) - 1):
         chosen.append(int(np.argmax(dist)))
         dist = np.minimum(dist, np.sum((xy - xy[chosen[-1]]) ** 2, axis=1))
-    return xy[chosen]
+    return xy[chosen], surface
+
+
+@dataclass(frozen=True)
+class SiteSetUp:
+    """Where the acoustic model of a site stands (module docstring): the grid, its building voxels,
+    the source and the receivers, before any solve.
+
+    Attributes
+    ----------
+    grid
+        The voxel grid.
+    building
+        (size,) bool building voxels.
+    source_m, receivers_m
+        (3,) source and (R, 3) receiver positions [m].
+    receiver_surface
+        ``"paths"``, ``"grass"`` or ``"none"`` (:func:`_receivers_xy`).
+    """
+
+    grid: VoxelGrid
+    building: np.ndarray
+    source_m: np.ndarray
+    receivers_m: np.ndarray
+    receiver_surface: str
+
+
+def site_set_up(
+    site: Site,
+    masks: Masks,
+    config: AcousticConfig = DEFAULT_CONFIG,
+    source: tuple[float, float] | None = None,
+) -> SiteSetUp:
+    """The grid, buildings, source and receivers of :class:`AcousticModel` (cheap: no solve).
+
+    Raises
+    ------
+    InputError
+        No road and no source given, or a source outside the site.
+    """
+    roads: shapely.Geometry | None = None
+    if source is None:
+        roads = source_roads(site)
+        point = nearest_points(roads, site.lot)[0]  # as road_source_xy
+        sx, sy = float(point.x), float(point.y)
+    else:
+        sx, sy = float(source[0]), float(source[1])
+    bx0, by0, bx1, by1 = site.bounds_m
+    if not (bx0 <= sx <= bx1 and by0 <= sy <= by1):
+        raise InputError(
+            f"acoustics: the source ({sx:.1f}, {sy:.1f}) m lies outside the site {site.bounds_m}"
+        )
+    lx0, ly0, lx1, ly1 = site.lot.bounds
+    m = config.margin_m
+    x0, y0 = max(min(lx0, sx) - m, bx0), max(min(ly0, sy) - m, by0)
+    x1, y1 = min(max(lx1, sx) + m, bx1), min(max(ly1, sy) + m, by1)
+    h = config.voxel_m
+    shape = (math.ceil(config.height_m / h), math.ceil((y1 - y0) / h), math.ceil((x1 - x0) / h))
+    grid = VoxelGrid((x0, y0), shape, h)
+    building = _building_voxels(site, grid)
+    receivers_xy, surface = _receivers_xy(masks, np.array([sx, sy]), roads, config, building, grid)
+    receivers = np.column_stack([receivers_xy, np.full(len(receivers_xy), config.receiver_height_m)])
+    return SiteSetUp(grid, building, np.array([sx, sy, config.source_height_m]), receivers, surface)
 
 
 class _VCycle:
@@ -404,13 +528,27 @@ def _same_csr(a: sp.csr_matrix, b: sp.csr_matrix) -> bool:
     )
 
 
+def _blas_threads() -> list[list[object]] | None:
+    """The loaded BLAS libraries and their thread counts now: the dot products and norms of the
+    free-field solve change in their last digits with the thread count, which a caller may limit at
+    run time (``threadpoolctl``) without changing the environment variables that
+    :func:`~greenscapes.cache.numeric_environment` records; None without ``threadpoolctl``."""
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:  # pragma: no cover - a dependency
+        return None
+    libs = ThreadpoolController().select(user_api="blas").lib_controllers
+    return sorted([str(lib.internal_api), int(lib.get_num_threads())] for lib in libs)
+
+
 def _setup_key(
     grid: VoxelGrid, building: np.ndarray, source_m: np.ndarray, receivers_m: np.ndarray,
     config: AcousticConfig,
 ) -> Key:  # fmt: skip
     """The cache key of a site set-up: everything Ē_free and the stage-2 hierarchy depend on (the
     operator is a function of the grid, the buildings and the constants; the code that assembles
-    and solves it is in this module and :mod:`~greenscapes.sim.acoustic_grid`)."""
+    and solves it is in this module and :mod:`~greenscapes.sim.acoustic_grid`), and the BLAS
+    threads at the time of the set-up (:func:`_blas_threads`)."""
     from greenscapes.sim import acoustic_grid
 
     return (
@@ -418,6 +556,7 @@ def _setup_key(
         .value("format", SETUP_CACHE_VERSION)
         .sources(__file__, acoustic_grid.__file__)
         .value("environment", numeric_environment(("numpy", "scipy", "pyamg", "numba")))
+        .value("blas_threads", _blas_threads())
         .value("grid", [list(grid.origin_m), list(grid.shape), grid.voxel_m])
         .value("config", dataclasses.asdict(config))
         .array("building", np.asarray(building, dtype=bool))
@@ -443,10 +582,17 @@ class AcousticModel:
         inputs in the same numerical environment stored them, else compute and store them: the
         arrays are bit-identical either way, so the metrics are too.
 
+    Attributes
+    ----------
+    receiver_surface
+        Where the receivers stand: ``"paths"``, ``"grass"`` (the fall-back), ``"none"`` (no receiver:
+        the lot lies within ``min_source_distance_m`` of the source) or ``"given"``
+        (:meth:`from_grid`); see the module docstring.
+
     Raises
     ------
     InputError
-        No road and no source given, a source outside the site, or no room for the receivers.
+        No road and no source given, or a source outside the site.
     """
 
     def __init__(
@@ -457,23 +603,9 @@ class AcousticModel:
         source: tuple[float, float] | None = None,
         cache: bool = True,
     ) -> None:
-        sx, sy = road_source_xy(site) if source is None else (float(source[0]), float(source[1]))
-        bx0, by0, bx1, by1 = site.bounds_m
-        if not (bx0 <= sx <= bx1 and by0 <= sy <= by1):
-            raise InputError(
-                f"acoustics: the source ({sx:.1f}, {sy:.1f}) m lies outside the site {site.bounds_m}"
-            )
-        lx0, ly0, lx1, ly1 = site.lot.bounds
-        m = config.margin_m
-        x0, y0 = max(min(lx0, sx) - m, bx0), max(min(ly0, sy) - m, by0)
-        x1, y1 = min(max(lx1, sx) + m, bx1), min(max(ly1, sy) + m, by1)
-        h = config.voxel_m
-        shape = (math.ceil(config.height_m / h), math.ceil((y1 - y0) / h), math.ceil((x1 - x0) / h))
-        grid = VoxelGrid((x0, y0), shape, h)
-        building = _building_voxels(site, grid)
-        receivers_xy = _receivers_xy(masks, np.array([sx, sy]), config.n_receivers, building, grid)
-        receivers = np.column_stack([receivers_xy, np.full(len(receivers_xy), config.receiver_height_m)])
-        self._setup(grid, building, np.array([sx, sy, config.source_height_m]), receivers, config, cache)
+        placed = site_set_up(site, masks, config, source)
+        self.receiver_surface = placed.receiver_surface
+        self._setup(placed.grid, placed.building, placed.source_m, placed.receivers_m, config, cache)
 
     @classmethod
     def from_grid(
@@ -499,6 +631,7 @@ class AcousticModel:
             The constants (``voxel_m`` must equal ``grid.voxel_m``).
         """
         model = cls.__new__(cls)
+        model.receiver_surface = "given"
         model._setup(grid, np.asarray(building, dtype=bool).ravel(), np.asarray(source_m, dtype=float),
                      np.asarray(receivers_m, dtype=float).reshape(-1, 3), config, cache)  # fmt: skip
         return model
@@ -680,14 +813,24 @@ class AcousticModel:
         )
         return self.free + correction, iterations
 
-    def result(self, field: np.ndarray, iterations: int) -> AcousticResult:
-        """The metrics of a solved field of the loaded vegetation (module docstring)."""
+    def receiver_terms(self, field: np.ndarray) -> tuple[np.ndarray, float]:
+        """(R,) ΔL_r [dB] and the energy-mean attenuation ``acoustic_db`` [dB] (NaN without receivers)
+        of a solved field (module docstring)."""
         with_recv = self.at_receivers(field)
+        attenuation = -DB_PER_NEPER * np.log(with_recv / self._free_recv)
+        if len(with_recv) == 0:
+            return attenuation, math.nan
+        return attenuation, float(-10.0 * np.log10(with_recv.sum() / self._free_recv.sum()))
+
+    def result(self, field: np.ndarray, iterations: int) -> AcousticResult:
+        """The metrics of a solved field of the loaded vegetation (module docstring), with the
+        ear-height slices and the foliage cover for pictures."""
+        attenuation, energy_db = self.receiver_terms(field)
         density = np.zeros(self.grid.size)
         density[self._last_cells] = self._density
         return AcousticResult(
-            attenuation_db=-DB_PER_NEPER * np.log(with_recv / self._free_recv),
-            acoustic_db=float(-10.0 * np.log10(with_recv.sum() / self._free_recv.sum())),
+            attenuation_db=attenuation,
+            acoustic_db=energy_db,
             receivers_m=self.receivers_m.copy(),
             source_m=self.source_m.copy(),
             iterations=iterations,
@@ -707,6 +850,15 @@ class AcousticModel:
     def evaluate(self, scene: Scene) -> AcousticResult:
         """The acoustic metrics of a scene (its crowns: :meth:`Crowns.from_scene`)."""
         return self.evaluate_crowns(Crowns.from_scene(scene))
+
+    def attenuation(self, scene: Scene) -> tuple[np.ndarray, float]:
+        """The receiver terms of :meth:`receiver_terms` for a scene, without the fields of
+        :meth:`result` (bit-identical to :meth:`evaluate`'s ``attenuation_db`` and ``acoustic_db``).
+        Without receivers nothing is solved."""
+        if len(self.receivers_m) == 0:
+            return np.zeros(0), math.nan
+        self.set_vegetation(Crowns.from_scene(scene))
+        return self.receiver_terms(self.solve_loaded()[0])
 
     def time_step_s(self) -> float:
         """Δt = safety·2/(12·D_max/h² + λ_max) of the working operator [s]."""

@@ -4,9 +4,11 @@ Primitives (local metres, z up, ground at z = 0):
 
 - crown i: solid ellipsoid (x−cx)²/a² + (y−cy)²/b² + (z−cz)²/h² ≤ 1 with h = c·(1−ρ)/2 the crown
   half-height and cz = c·ρ + h (ρ the species' crown base ratio). A crown *transmits*: a ray that
-  crosses it (positive chord ahead of the origin) has its transmittance multiplied by the species'
-  leaf-on transmissivity τ, once per crown crossed. τ is the transmissivity of one full crossing
-  and does not depend on the chord length (a grazing ray is attenuated as much as a central one);
+  crosses it (positive chord ahead of the origin) has its transmittance multiplied by the crown's
+  leaf-on transmissivity τ_i, once per crown crossed. τ_i is the transmissivity of one full crossing
+  and does not depend on the chord length (a grazing ray is attenuated as much as a central one).
+  τ_i follows the instance's own foliage density, k_shade = z[3], the attribute the shade model
+  reads (:func:`crown_transmissivity`), so that one per-instance number sets both;
 - trunk i: opaque solid vertical cylinder of radius (trunk diameter / 2)·s_xy from z = 0 to the
   crown base c·ρ;
 - building: opaque surfaces, vertical walls (the footprint's ring segments, z ∈ [0, H]) and a flat
@@ -58,8 +60,10 @@ from greenscapes.sim.ray_primitives import (
     trunk_entry,
     wall_hit,
 )
+from greenscapes.sim.shadow_propagation import MAX_K_SHADE
 
 if TYPE_CHECKING:
+    from greenscapes.plants.species import SpeciesLibrary
     from greenscapes.scene import Scene
     from greenscapes.site.site import Site
 
@@ -79,6 +83,37 @@ PAD_M = 1e-3
 
 #: Buildings for the ray caster: per building its closed (p, 2) rings [m], and the heights [m].
 Buildings = tuple[list[list[np.ndarray]], list[float]]
+
+
+def crown_transmissivity(library: SpeciesLibrary, species: np.ndarray, k_shade: np.ndarray) -> np.ndarray:
+    """(n,) leaf-on transmissivity τ_i of crowns of the given species with per-instance k_shade.
+
+    The species table (``scripts/build_species_table.py``) derives both numbers from the species'
+    leaf area density: k_j = 1 − exp(−G·LAD_j·1 m) (G = 0.5) and τ_j = mean over the crown
+    footprint of exp(−G·LAD_j·ℓ), ℓ the vertical chord of the crown shape. An instance whose k_i
+    differs from its species' k_j (a projected z′) is read as the same crown shape with another
+    LAD: LAD_i/LAD_j = ln(1 − k_i)/ln(1 − k_j). For a crown of uniform chord (a slab) the optical
+    depth scales with LAD, exp(−G·LAD_i·ℓ) = exp(−G·LAD_j·ℓ)^(LAD_i/LAD_j), which gives
+
+        τ_i = τ_j ^ (ln(1 − k_i) / ln(1 − k_j)),
+
+    applied to the footprint mean τ_j (exact for a slab; for a curved crown's distribution of chords
+    a close approximation). Then k_i = k_j gives back exactly the table's τ_j (bit for bit: the
+    table value is used as is), τ_i decreases monotonically in k_i, k_i → 0 gives τ_i → 1 (a
+    crown without leaves transmits everything) and k_i → 1 gives τ_i → 0. k is clipped to
+    [0, :data:`~greenscapes.sim.shadow_propagation.MAX_K_SHADE`], as in the shade model; a species
+    with k_j = 0 (none in the table) keeps τ_j.
+    """
+    species = np.asarray(species, dtype=np.int64)
+    tau_j = np.array([s.transmissivity for s in library.species], dtype=np.float64)[species]
+    k_j = library.mu[species, 3]
+    k_i = np.asarray(k_shade, dtype=np.float64).reshape(len(species))
+    depth_j = -np.log1p(-np.clip(k_j, 0.0, MAX_K_SHADE))
+    depth_i = -np.log1p(-np.clip(k_i, 0.0, MAX_K_SHADE))
+    keep = (k_i == k_j) | (depth_j <= 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scaled = tau_j ** (depth_i / np.where(keep, 1.0, depth_j))
+    return np.where(keep, tau_j, scaled)
 
 
 def site_buildings(site: Site) -> Buildings:
@@ -156,7 +191,7 @@ class RayGeometry:
         :func:`site_buildings` of the scene's site, computed when not given; ``cell_m``: see
         :meth:`from_arrays`)."""
         lib = scene.static.library
-        tau = np.array([s.transmissivity for s in lib.species])[scene.species]
+        tau = crown_transmissivity(lib, scene.species, scene.z[:, 3])
         trunk_d = np.array([s.trunk_diameter_m for s in lib.species])[scene.species]
         centre, axes = scene.crowns()
         trunk_top = scene.z[:, 2] * lib.crown_base_ratio[scene.species]

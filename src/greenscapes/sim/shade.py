@@ -340,9 +340,9 @@ class ShadeModel:
         s = propagate(a, self.weights, self.offsets, cells=cells, bbox=bbox)
         return s.reshape(len(self.sun), -1)
 
-    def score(self, s_path: np.ndarray, s_all: np.ndarray | None = None) -> ShadeResult:
-        """:class:`ShadeResult` from the vegetation shadow at the path cells (and at every cell for the
-        full field; otherwise the field holds the path cells only)."""
+    def _by_hour(self, s_path: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """(k, m) values v_n of the path cells, (k,) path shade and shaded fraction per hour (NaN
+        without path cells) and the scored path area [m²] (module docstring)."""
         cap, theta = self.config.capacity, self.config.shaded_threshold
         beta = self.building_path
         veg = np.minimum(s_path, cap) / cap
@@ -354,6 +354,13 @@ class ShadeModel:
             by_hour, frac_by_hour = value @ area / total, shaded @ area / total
         else:
             by_hour = frac_by_hour = np.full(len(self.sun), np.nan)
+        return value, by_hour, frac_by_hour, total
+
+    def score(self, s_path: np.ndarray, s_all: np.ndarray | None = None) -> ShadeResult:
+        """:class:`ShadeResult` from the vegetation shadow at the path cells (and at every cell for the
+        full field; otherwise the field holds the path cells only)."""
+        cap = self.config.capacity
+        value, by_hour, frac_by_hour, total = self._by_hour(s_path)
         ny, nx = self.grid.shape
         if s_all is None:
             field = np.full(ny * nx, np.nan, dtype=np.float32)
@@ -372,6 +379,18 @@ class ShadeModel:
             path_mask=self.path_mask,
             path_area_m2=total,
         )
+
+    def values(self, scene: Scene) -> tuple[float, float]:
+        """(path shade, shaded fraction) of ``scene``, the means over the hours, without the field of
+        :meth:`evaluate` (the same numbers, bit for bit; NaN without path cells)."""
+        a, bbox = self.voxel_weights(scene)
+        _, by_hour, frac_by_hour, _ = self._by_hour(self.vegetation_shadow(a, bbox))
+        return float(by_hour.mean()), float(frac_by_hour.mean())
+
+    @property
+    def has_paths(self) -> bool:
+        """Whether the lot has path cells to score (without them the path shade is absent)."""
+        return len(self.path_area_m2) > 0 and float(self.path_area_m2.sum()) > 0
 
     def evaluate(self, scene: Scene, full_field: bool = False) -> ShadeResult:
         """Path shade of ``scene``: voxelise its crowns, propagate for every sun, score the paths.

@@ -98,6 +98,24 @@ def eye_level_rays(
     return d
 
 
+def _fisheye_cast(
+    geom: RayGeometry, origin: np.ndarray, fisheye_px: int, projection: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Class, instance, transmittance and first-hit distance of the valid fisheye pixels."""
+    reach = reach_table(geom, origin)
+    sel, sectors = _valid_rays(fisheye_px, projection)
+    dist = np.empty(len(sel))
+    cls, inst, trans = cast_rays(geom, origin, sel, reach=reach, sectors=sectors, distance_m=dist)
+    return cls, inst, trans, dist
+
+
+def _scatter(values: np.ndarray, valid: np.ndarray, fill: float, dtype: Any, size_px: int) -> np.ndarray:
+    """The (size, size) image of the valid pixels' values, ``fill`` elsewhere."""
+    full = np.full(len(valid), fill, dtype=dtype)
+    full[valid] = values
+    return full.reshape(size_px, size_px)
+
+
 def render_viewpoint(
     geom: RayGeometry,
     xy_m: np.ndarray,
@@ -117,26 +135,40 @@ def render_viewpoint(
     one traversal per image column (:func:`~greenscapes.sim.column_cast.cast_columns`).
     """
     origin = np.array([float(xy_m[0]), float(xy_m[1]), float(eye_height_m)])
-    dirs, valid, _ = fisheye_rays(fisheye_px, projection)
-    reach = reach_table(geom, origin)
-    sel, sectors = _valid_rays(fisheye_px, projection)
-    dist = np.empty(len(sel))
-    cls, inst, trans = cast_rays(geom, origin, sel, reach=reach, sectors=sectors, distance_m=dist)
-    out: dict[str, Any] = {}
-    full_cls = np.full(len(dirs), SKY, dtype=np.uint8)
-    full_inst = np.full(len(dirs), -1, dtype=np.int32)
-    full_trans = np.full(len(dirs), np.nan, dtype=np.float32)
-    full_cls[valid], full_inst[valid], full_trans[valid] = cls, inst, trans
-    shape = (fisheye_px, fisheye_px)
-    out["fisheye_cls"], out["fisheye_instance"] = full_cls.reshape(shape), full_inst.reshape(shape)
-    out["fisheye_transmittance"] = full_trans.reshape(shape)
-    full_dist = np.full(len(dirs), np.inf)
-    full_dist[valid] = dist
-    out["fisheye_distance_m"] = full_dist.reshape(shape)
+    _, valid, _ = fisheye_rays(fisheye_px, projection)
+    cls, inst, trans, dist = _fisheye_cast(geom, origin, fisheye_px, projection)
+    n = fisheye_px
+    out: dict[str, Any] = {
+        "fisheye_cls": _scatter(cls, valid, SKY, np.uint8, n),
+        "fisheye_instance": _scatter(inst, valid, -1, np.int32, n),
+        "fisheye_transmittance": _scatter(trans, valid, np.nan, np.float32, n),
+        "fisheye_distance_m": _scatter(dist, valid, np.inf, np.float64, n),
+    }
     w, h = eye_px
     eye, slopes = _eye_columns(w, h, float(hfov_deg), float(azimuth_deg))
     out["eye_cls"], out["eye_instance"], out["eye_distance_m"] = cast_columns(geom, origin, eye, slopes)
     return out
+
+
+def view_terms(
+    geom: RayGeometry,
+    xy_m: np.ndarray,
+    eye_height_m: float,
+    azimuth_deg: float,
+    fisheye_px: int = 256,
+    eye_px: tuple[int, int] = (512, 128),
+    projection: str = "orthographic",
+    hfov_deg: float = 90.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Only what the view metrics read: the (N, N) ``fisheye_transmittance`` and the (h, w)
+    ``eye_cls`` of :func:`render_viewpoint` (the same arrays, value for value), without the
+    instance and distance buffers."""
+    origin = np.array([float(xy_m[0]), float(xy_m[1]), float(eye_height_m)])
+    _, valid, _ = fisheye_rays(fisheye_px, projection)
+    trans = _fisheye_cast(geom, origin, fisheye_px, projection)[2]
+    w, h = eye_px
+    eye, slopes = _eye_columns(w, h, float(hfov_deg), float(azimuth_deg))
+    return _scatter(trans, valid, np.nan, np.float32, fisheye_px), cast_columns(geom, origin, eye, slopes)[0]
 
 
 def render_all(

@@ -1,0 +1,257 @@
+"""Executors that score a batch of candidates: in this process, in local processes, or on Dask.
+
+A candidate crosses to a worker as its refined instances' arrays (species (m,), scales (m, 2)),
+never as a Scene: each worker builds its own site, StaticScene and Evaluator once from an
+:class:`EvaluationJob` (the site file, lot and configuration, the viewpoints, the prior scene's
+arrays) and checks that it stands on the same site as the caller (the job's ``fingerprint``: the
+site file's SHA-256, the lot, the site configuration and the raster grid). A candidate's metrics
+depend only on the candidate, so every executor and worker count gives the same numbers, in the
+order of the candidates.
+
+- ``serial``: one Evaluator in this process.
+- ``processes``: a :class:`concurrent.futures.ProcessPoolExecutor` of ``workers`` processes
+  (default: every core), started with ``forkserver`` so that no thread or lock state of the
+  caller is copied; each worker builds its Evaluator in the pool's initializer.
+- ``dask``: a ``distributed`` LocalCluster of ``workers`` single-threaded processes, or the
+  running scheduler at ``scheduler``; the job is sent once to every worker and the Evaluator built
+  on first use and kept per job.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import multiprocessing
+import os
+from collections.abc import Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from greenscapes.config import SiteConfig
+from greenscapes.errors import ConfigError
+from greenscapes.evaluate import Evaluator, EvaluatorConfig
+from greenscapes.export.manifest import sha256_file
+from greenscapes.optimize.encoding import Decoded
+from greenscapes.scene import Scene, StaticScene
+from greenscapes.viewpoint import Viewpoints
+
+EXECUTORS: tuple[str, ...] = ("serial", "processes", "dask")
+
+
+@dataclass(frozen=True)
+class EvaluationJob:
+    """What a worker needs to score candidates of one prior on one site (picklable).
+
+    Attributes
+    ----------
+    site_path, lot, site_config
+        How :func:`greenscapes.pipeline.load_site` loads the site (``site_path`` None: the demo;
+        ``site_config`` the :class:`SiteConfig` fields, as plain values so that the job pickles).
+    evaluator_config
+        The Evaluator's configuration.
+    viewpoints
+        The viewpoints the prior was scored from.
+    prior
+        The prior scene's arrays: ``xy_m``, ``cls``, ``species``, ``z0``, ``scale``, ``existing``.
+    index
+        (m,) the refined instances.
+    fingerprint
+        :func:`site_fingerprint` of the caller's site.
+    """
+
+    site_path: str | None
+    lot: str | None
+    site_config: dict[str, Any]
+    evaluator_config: EvaluatorConfig
+    viewpoints: Viewpoints
+    prior: dict[str, np.ndarray]
+    index: np.ndarray
+    fingerprint: str
+
+    @classmethod
+    def of(cls, prior: Scene, site_path: Path | None, lot: str | None, site_config: SiteConfig,
+           evaluator_config: EvaluatorConfig, index: np.ndarray) -> EvaluationJob:  # fmt: skip
+        """The job of a prior scene loaded from ``site_path`` / ``lot`` / ``site_config``."""
+        arrays = {k: getattr(prior, k) for k in ("xy_m", "cls", "species", "z0", "scale", "existing")}
+        values = {f.name: getattr(site_config, f.name) for f in dataclasses.fields(site_config)}
+        fields = {k: dict(v) if isinstance(v, Mapping) else v for k, v in values.items()}
+        path = None if site_path is None else str(site_path)
+        viewpoints, fingerprint = prior.static.viewpoints, site_fingerprint(prior.static)
+        return cls(path, lot, fields, evaluator_config, viewpoints, arrays, np.asarray(index), fingerprint)
+
+
+def site_fingerprint(static: StaticScene) -> str:
+    """SHA-256 over the site file's hash, the lot, the raster grid and the viewpoints."""
+    site, grid, vp = static.site, static.masks.grid, static.viewpoints
+    record = {
+        "file": sha256_file(site.source),
+        "lot": site.lot_id,
+        "bounds_m": [round(v, 6) for v in site.bounds_m],
+        "transform": [round(v, 9) for v in grid.transform[:6]],
+        "shape": list(grid.shape),
+        "viewpoints": np.round(np.column_stack([vp.xy_m, vp.azimuth_deg]), 6).tolist(),
+    }
+    return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
+
+
+@cache
+def _blas_controller() -> Any:
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def one_blas_thread() -> Any:
+    """A context in which BLAS runs on one thread: a candidate's numbers then do not depend on the
+    machine, the process or the environment (threaded reductions change their last digits), and
+    workers do not oversubscribe the cores."""
+    return _blas_controller().limit(limits=1, user_api="blas")
+
+
+class _Worker:
+    """A worker's own site, Evaluator and prior scene, built once from a job."""
+
+    def __init__(self, job: EvaluationJob) -> None:
+        from greenscapes.pipeline.site import load_site
+        from greenscapes.plants.species import load_library
+
+        path = None if job.site_path is None else Path(job.site_path)
+        loaded = load_site(path, job.lot, SiteConfig(**job.site_config))
+        static = StaticScene(loaded.site, loaded.masks, job.viewpoints, load_library())
+        if site_fingerprint(static) != job.fingerprint:
+            raise ConfigError(f"a worker loaded another site than the caller's ({loaded.site.source}, "
+                              f"{loaded.site.lot_id}): its file or configuration differs")  # fmt: skip
+        with one_blas_thread():
+            self.evaluator = Evaluator(static, job.evaluator_config)
+        self.prior = Scene(static=static, **job.prior)
+        self.index = job.index
+
+    def values(self, species: np.ndarray, scale: np.ndarray) -> dict[str, float | None]:
+        """The metrics of the prior with the refined instances' species and scales replaced."""
+        full_species, full_scale = self.prior.species.copy(), self.prior.scale.copy()
+        full_species[self.index], full_scale[self.index] = species, scale
+        with one_blas_thread():
+            return dict(self.evaluator.evaluate(self.prior.substituted(full_species, full_scale)).values)
+
+
+class Executor(Protocol):
+    """Scores a batch of candidates, in order."""
+
+    def evaluate(self, candidates: Sequence[Decoded]) -> list[dict[str, float | None]]: ...
+
+    def close(self) -> None: ...
+
+
+class SerialExecutor:
+    """Every candidate in this process."""
+
+    def __init__(self, job: EvaluationJob) -> None:
+        self._worker = _Worker(job)
+
+    def evaluate(self, candidates: Sequence[Decoded]) -> list[dict[str, float | None]]:
+        return [self._worker.values(c.species, c.scale) for c in candidates]
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+_PROCESS_WORKER: _Worker | None = None
+
+
+def _init_process(job: EvaluationJob) -> None:
+    global _PROCESS_WORKER
+    with one_blas_thread():
+        _PROCESS_WORKER = _Worker(job)
+
+
+def _process_values(candidate: tuple[np.ndarray, np.ndarray]) -> dict[str, float | None]:
+    assert _PROCESS_WORKER is not None, "the pool's initializer builds the worker"
+    return _PROCESS_WORKER.values(*candidate)
+
+
+class ProcessExecutor:
+    """Candidates spread over local worker processes (each with its own Evaluator)."""
+
+    def __init__(self, job: EvaluationJob, workers: int | None = None) -> None:
+        self.workers = workers or os.cpu_count() or 1
+        context = multiprocessing.get_context("forkserver")
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=context, initializer=_init_process,
+                                         initargs=(job,))  # fmt: skip
+
+    def evaluate(self, candidates: Sequence[Decoded]) -> list[dict[str, float | None]]:
+        chunk = max(1, math.ceil(len(candidates) / self.workers))
+        return list(
+            self._pool.map(_process_values, [(c.species, c.scale) for c in candidates], chunksize=chunk)
+        )
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+_DASK_WORKERS: dict[str, _Worker] = {}
+
+
+def _dask_values(candidate: tuple[np.ndarray, np.ndarray], job: EvaluationJob) -> dict[str, float | None]:
+    key = job.fingerprint + hashlib.sha256(np.ascontiguousarray(job.prior["species"]).tobytes()).hexdigest()
+    if key not in _DASK_WORKERS:
+        _DASK_WORKERS[key] = _Worker(job)
+    return _DASK_WORKERS[key].values(*candidate)
+
+
+class DaskExecutor:
+    """Candidates on a Dask cluster: a LocalCluster of ``workers`` processes, or ``scheduler``."""
+
+    def __init__(self, job: EvaluationJob, workers: int | None = None, scheduler: str | None = None) -> None:
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise ConfigError(
+                "--executor dask needs the dask extra: pip install 'greenscapes[dask]'"
+            ) from None
+        self._cluster = None
+        try:
+            if scheduler is None:
+                self._cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                             processes=True, dashboard_address=None)  # fmt: skip
+                self.client = Client(self._cluster)
+            else:
+                self.client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise ConfigError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({exc})") from None
+        self._job = self.client.scatter(job, broadcast=True)
+
+    def evaluate(self, candidates: Sequence[Decoded]) -> list[dict[str, float | None]]:
+        futures = self.client.map(_dask_values, [(c.species, c.scale) for c in candidates], job=self._job,
+                                  pure=False)  # fmt: skip
+        return list(self.client.gather(futures))
+
+    def close(self) -> None:
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+def make_executor(
+    kind: str, job: EvaluationJob, workers: int | None = None, scheduler: str | None = None
+) -> Executor:
+    """An executor by name (:data:`EXECUTORS`)."""
+    if kind == "serial":
+        return SerialExecutor(job)
+    if kind == "processes":
+        return ProcessExecutor(job, workers)
+    if kind == "dask":
+        return DaskExecutor(job, workers, scheduler)
+    raise ConfigError(f"--executor {kind!r}: choose one of {', '.join(EXECUTORS)}")
+
+
+def job_record(job: EvaluationJob) -> dict[str, Any]:
+    """The job's configuration as JSON (for manifests and resume checks)."""
+    return {"site_path": job.site_path, "lot": job.lot, "site_config": job.site_config,
+            "fingerprint": job.fingerprint, "refined": len(job.index)}  # fmt: skip

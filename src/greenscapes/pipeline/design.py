@@ -1,0 +1,219 @@
+"""``greenscapes design``: site → proposal → repair → scene → CMA-ES refinement → outputs.
+
+The proposal is made as ``greenscapes propose`` makes it (one proposal; ``--prior existing`` or an
+inventory refines the standing trees instead, positions fixed, as the method's paper does for its
+real park; ``--prior random`` places the style's class counts uniformly on the planting mask and
+repairs them, the paper's random initialisation). The prior is scored with every surrogate, refined
+by :mod:`greenscapes.optimize.refine` on the chosen executor, and the best feasible layout is
+written beside it. After every generation the search is checkpointed into a hidden folder beside
+``--out`` (``.NAME.checkpoint/``, written atomically); ``--resume DIR`` continues a killed run from
+it and ends with exactly the files of an uninterrupted run; the checkpoint is removed once the run's
+folder is written. The executor and the worker count change where candidates are scored, never
+their numbers, so they are not recorded: every executor writes the same files, byte for byte,
+except the ``wall_s`` column of history.csv (a measurement).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import os
+import pickle
+import shutil
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from greenscapes.config import SiteConfig
+from greenscapes.errors import ConfigError, InputError
+from greenscapes.export.outdir import check_output_dir, staged_output, write_json
+from greenscapes.optimize.objective import Objective
+from greenscapes.optimize.refine import RefineConfig
+from greenscapes.pipeline.propose import ProposeRequest, make_proposals, write_proposals
+from greenscapes.progress import QUIET, Progress
+
+#: Bumped when the checkpoint's content changes meaning.
+_CHECKPOINT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class DesignRequest:
+    """What ``greenscapes design`` asks for besides the site: the proposal, the objective, the
+    search and where it runs."""
+
+    propose: ProposeRequest
+    objective: Objective
+    refine: RefineConfig = field(default_factory=RefineConfig)
+    executor: str = "processes"
+    workers: int | None = None
+    scheduler: str | None = None
+
+
+def _checkpoint_dir(out_dir: Path) -> Path:
+    return out_dir.absolute().parent / f".{out_dir.name}.checkpoint"
+
+
+def _run_key(request: DesignRequest, config: SiteConfig, site_sha: str) -> str:
+    """What a resumed run must share with the killed one: the request, the site configuration and
+    the site file's hash (the executor and the worker count do not change the result)."""
+    record = {
+        "version": _CHECKPOINT_VERSION,
+        "propose": repr(request.propose),
+        "objective": request.objective.to_json(),
+        "refine": repr(request.refine),
+        "site": repr(config),
+        "sha256": site_sha,
+    }
+    return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
+
+
+def _save_checkpoint(folder: Path, key: str, search: Any) -> None:
+    """The search state, atomically (temp file, fsync, rename)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = folder / "state.pkl.tmp"
+    with tmp.open("wb") as fh:
+        pickle.dump({"key": key, "search": search}, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, folder / "state.pkl")
+
+
+def _load_checkpoint(folder: Path, key: str, resume: Path) -> Any:
+    try:
+        with (folder / "state.pkl").open("rb") as fh:
+            state = pickle.load(fh)
+    except FileNotFoundError:
+        raise InputError(f"{resume}: no checkpoint of a design run to resume ({folder} is missing)") from None
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as exc:
+        raise InputError(f"{resume}: the checkpoint cannot be read ({type(exc).__name__})") from None
+    if not isinstance(state, dict) or state.get("key") != key:
+        raise InputError(f"{resume}: the checkpoint is of another configuration (site, prompt, objective, "
+                         "seed or generations differ); run without --resume")  # fmt: skip
+    return state["search"]
+
+
+def history_csv(rows: list[dict[str, Any]]) -> str:
+    """history.csv: one row per generation, the columns in the order of the first row."""
+    buffer = io.StringIO()
+    if rows:
+        writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+    return buffer.getvalue()
+
+
+def run_design(
+    path: Path | None,
+    lot: str | None,
+    request: DesignRequest,
+    out_dir: Path,
+    config: SiteConfig,
+    overwrite: bool = False,
+    resume: Path | None = None,
+    progress: Progress = QUIET,
+    warn: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """``greenscapes design`` (module docstring); returns metrics.json's record."""
+    from greenscapes.evaluate import Evaluator, EvaluatorConfig
+    from greenscapes.export.geojson import layout_features, write_feature_collection
+    from greenscapes.export.gltf import write_scene_glb
+    from greenscapes.export.manifest import sha256_file
+    from greenscapes.layout.repair import RepairField, Standing, violations
+    from greenscapes.optimize.encoding import Encoding
+    from greenscapes.optimize.refine import start, step
+    from greenscapes.parallel import EXECUTORS, EvaluationJob, make_executor, one_blas_thread
+    from greenscapes.pipeline.binding import BINDING_KEY, site_binding
+    from greenscapes.report.convergence import convergence_picture
+    from greenscapes.report.evaluate_pictures import evaluate_pictures
+
+    if resume is not None and resume.absolute() != out_dir.absolute():
+        raise ConfigError(f"--resume {resume} must name the run's --out folder ({out_dir})")
+
+    def check() -> None:
+        if request.executor not in EXECUTORS:
+            raise ConfigError(f"--executor {request.executor!r}: choose one of {', '.join(EXECUTORS)}")
+        check_output_dir(out_dir, "design", overwrite or resume is not None)
+
+    propose = request.propose
+    made = make_proposals(path, lot, propose, config, warn, progress, check)
+    loaded, built = made.loaded, made.built[0]
+    prior = built.scene
+    key = _run_key(request, config, sha256_file(loaded.site.source))
+    checkpoint = _checkpoint_dir(out_dir)
+    eval_config = EvaluatorConfig()
+    with progress.step("evaluator set up and prior scored") as info, one_blas_thread():
+        evaluator = Evaluator(prior.static, eval_config)
+        prior_result = evaluator.evaluate(prior)
+        info["detail"] = f"{len(prior)} plants"
+    field_ = RepairField.from_masks(loaded.masks)
+    encoding = Encoding.of(prior, field_)
+    objective = request.objective
+    prior_metrics = dict(prior_result.values)
+    search = (_load_checkpoint(checkpoint, key, resume) if resume is not None
+              else start(encoding, objective, prior_metrics, request.refine))  # fmt: skip
+    job = EvaluationJob.of(prior, path, loaded.lot_spec.describe() if lot else None, config, eval_config,
+                           encoding.index)  # fmt: skip
+    if search.generation < request.refine.generations and encoding.dimension:
+        with progress.step(f"{request.executor} executor started"):
+            executor = make_executor(request.executor, job, request.workers, request.scheduler)
+        try:
+            while search.generation < request.refine.generations:
+                row = step(search, encoding, objective, executor.evaluate, request.refine)
+                _save_checkpoint(checkpoint, key, search)
+                g, total = row["generation"], request.refine.generations
+                progress.line(
+                    f"generation {g}/{total}: best cost {row['best_cost']:.4g}, mean {row['mean_cost']:.4g}, "
+                    f"{row['substitutions']} substitutions, {row['wall_s']:.2f} s"
+                )
+        finally:
+            executor.close()
+    refined = encoding.scene(search.best.decoded)
+    design = ~refined.existing
+    kept = refined.existing
+    radius = 0.5 * (refined.z[:, 0] + refined.z[:, 1])
+    bad = violations(refined.xy_m[design], radius[design], refined.cls[design], field_,
+                     standing=Standing(refined.xy_m[kept], radius[kept], refined.cls[kept]))  # fmt: skip
+    if (bad != "").any():  # the bounds guarantee feasibility; this is a bug, not an input error
+        raise AssertionError(f"the refined layout breaks the repair's rules: {sorted(set(bad) - {''})}")
+    with progress.step("refined scene scored"), one_blas_thread():
+        refined_result = evaluator.evaluate(refined)
+    prior_cost = objective.cost(prior_metrics)
+    record: dict[str, Any] = {
+        "objective": objective.to_json(),
+        "prior": _summary(objective, dict(prior_result.values), prior_cost, len(prior)),
+        "refined": _summary(objective, dict(refined_result.values), search.best.cost, len(refined))
+        | {"generation": search.best.generation},
+        "generations": search.generation,
+        "search_dimension": encoding.dimension,
+        "population": int(search.es.popsize) if search.es is not None else 0,
+    }
+    with staged_output(out_dir, "design", True) as stage, progress.step("files written"):
+        manifest = write_proposals(stage, made, propose, config, out_dir, "design")
+        binding = site_binding(loaded, out_dir)
+        shutil.move(stage / "layout.geojson", stage / "layout_prior.geojson")
+        write_feature_collection(stage / "layout.geojson", layout_features(refined), {BINDING_KEY: binding})
+        write_scene_glb(refined, stage / "scene.glb")
+        for name, scene, result in (("prior", prior, prior_result), ("refined", refined, refined_result)):
+            (stage / name).mkdir()
+            evaluate_pictures(stage / name, evaluator, scene, result, None)
+        (stage / "history.csv").write_text(history_csv(search.history), encoding="utf-8")
+        convergence_picture(search.history, prior_cost, stage / "convergence.png")
+        write_json(stage / "metrics.json", record)
+        manifest["objective"] = objective.to_json()
+        manifest["refine"] = {"generations": request.refine.generations, "sigma0": request.refine.sigma0,
+                              "seed": request.refine.seed, "popsize": record["population"],
+                              "dimension": encoding.dimension}  # fmt: skip
+        write_json(stage / "manifest.json", manifest)
+    shutil.rmtree(checkpoint, ignore_errors=True)
+    return record
+
+
+def _summary(
+    objective: Objective, metrics: Mapping[str, float | None], cost: float, n: int
+) -> dict[str, Any]:
+    """Every metric, every term and the cost (regulariser included) of one scene."""
+    return {"metrics": metrics, "terms": objective.term_values(metrics), "cost": cost, "instances": n}

@@ -1,0 +1,113 @@
+"""Every metric finite or explicitly absent: ``greenscapes evaluate`` end to end on synthetic GeoJSON
+lots without paths (path shade absent, receivers on the grass) and wholly within 15 m of the main
+road (no receivers: the acoustic terms absent too); metrics.json is strict JSON, the table prints "—"."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from greenscapes.cli import main
+
+#: A building east of the lot and a primary road (the noise source) north of it.
+BUILDING = [(25.0024, 60.0003), (25.0028, 60.0003), (25.0028, 60.0006), (25.0024, 60.0006)]
+
+
+def _poly(coords: list[tuple[float, float]], props: dict, ident: str) -> dict:
+    return {"type": "Feature", "id": ident, "properties": props,
+            "geometry": {"type": "Polygon", "coordinates": [[*coords, coords[0]]]}}  # fmt: skip
+
+
+def _site(path: Path, lot: list[tuple[float, float]], road_lat: float) -> Path:
+    """A park polygon (``way/1``), a 3-storey building and a primary road along latitude
+    ``road_lat``; no footway."""
+    line = {"type": "LineString", "coordinates": [[24.999, road_lat], [25.003, road_lat]]}
+    road = {"type": "Feature", "id": "way/3", "properties": {"highway": "primary"}, "geometry": line}
+    features = [
+        _poly(lot, {"leisure": "park", "name": "No Path Park"}, "way/1"),
+        _poly(BUILDING, {"building": "yes", "building:levels": "3"}, "way/2"),
+        road,
+    ]
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": features}))
+    return path
+
+
+def _strict(text: str) -> dict[str, Any]:
+    """metrics.json parsed with NaN and ±Infinity refused."""
+
+    def refuse(token: str) -> float:
+        raise AssertionError(f"metrics.json holds {token}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def _walk_numbers(value: Any) -> list[float]:
+    if isinstance(value, dict):
+        return [x for v in value.values() for x in _walk_numbers(v)]
+    if isinstance(value, list):
+        return [x for v in value for x in _walk_numbers(v)]
+    return [float(value)] if isinstance(value, (int, float)) and not isinstance(value, bool) else []
+
+
+def _evaluate(site: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> tuple[dict[str, Any], str]:
+    proposal = tmp_path / "p"
+    assert main(["propose", str(site), "--lot", "way/1", "--prompt", "a dense woodland",
+                 "--out", str(proposal), "-q"]) == 0  # fmt: skip
+    capsys.readouterr()
+    out = tmp_path / "e"
+    assert main(["evaluate", str(proposal / "layout.geojson"), "--out", str(out)]) == 0
+    table = capsys.readouterr().out
+    metrics = _strict((out / "metrics.json").read_text())
+    assert all(math.isfinite(x) for x in _walk_numbers(metrics))
+    assert {"path_shade.png", "acoustic.png"} <= {p.name for p in out.iterdir()}
+    return metrics, table
+
+
+def test_a_lot_without_paths(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A 111 m park without footways: path shade absent (null, "—"), everything else finite; the 8
+    receivers stand on the grass, at least 15 m from the road."""
+    lot = [(25.0, 60.0), (25.002, 60.0), (25.002, 60.001), (25.0, 60.001)]
+    metrics, table = _evaluate(_site(tmp_path / "site.geojson", lot, 59.9998), tmp_path, capsys)
+    assert metrics["path_shade"] is None and metrics["shaded_fraction"] is None
+    assert all(h["path_shade"] is None for h in metrics["path_shade_by_hour"])
+    for key in ("svf", "skyline_flatness", "acoustic_db", "acoustic_db_mean", "biomass_kg"):
+        assert isinstance(metrics[key], float), key
+    assert len(metrics["receivers"]) == 8
+    assert metrics["acoustic_db_mean"] == pytest.approx(
+        sum(r["attenuation_db"] for r in metrics["receivers"]) / 8, abs=1e-12
+    )
+    shade_row = next(line for line in table.splitlines() if "path shade" in line)
+    assert "—" in shade_row
+
+
+def test_a_lot_within_15_m_of_the_road(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A 39 m × 9 m strip 5 m from a primary road: no room for a receiver 15 m from the road, so the
+    acoustic terms are absent as well as the path shade; the views and biomass are there."""
+    lot = [(25.0, 60.0), (25.0007, 60.0), (25.0007, 60.00008), (25.0, 60.00008)]
+    metrics, table = _evaluate(_site(tmp_path / "site.geojson", lot, 60.000125), tmp_path, capsys)
+    for key in ("path_shade", "shaded_fraction", "acoustic_db", "acoustic_db_mean"):
+        assert metrics[key] is None, key
+    assert metrics["receivers"] == [] and isinstance(metrics["svf"], float)
+    assert metrics["biomass_kg"] > 0
+    rows = [line for line in table.splitlines() if "acoustic" in line or "receivers, dB" in line]
+    assert rows and all("—" in line for line in rows)
+
+
+def test_a_geojson_site_without_feature_ids_is_found_again(tmp_path: Path) -> None:
+    """The lot of a GeoJSON site whose features carry no id (``feature/0``) is recorded as the
+    default lot, and evaluate reloads it without being told."""
+    lot = [(25.0, 60.0), (25.002, 60.0), (25.002, 60.001), (25.0, 60.001)]
+    site = _site(tmp_path / "site.geojson", lot, 59.9998)
+    doc = json.loads(site.read_text())
+    for feature in doc["features"]:
+        del feature["id"]
+    site.write_text(json.dumps(doc))
+    out = tmp_path / "p"
+    assert main(["propose", str(site), "--prompt", "a dense woodland", "--out", str(out), "-q"]) == 0
+    record = json.loads((out / "layout.geojson").read_text())["greenscapes_site"]
+    assert record["lot_id"].startswith("feature/") and record["lot"] is None
+    assert main(["evaluate", str(out / "layout.geojson"), "--out", str(tmp_path / "e"), "-q"]) == 0
