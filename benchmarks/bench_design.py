@@ -76,7 +76,7 @@ def run(style: str, executor: str, generations: int, workers: int | None) -> dic
             "median": round(statistics.median(walls), 3),
             "min": round(min(walls), 3),
             "max": round(max(walls), 3),
-        },  # fmt: skip
+        },
         "evaluation_batch_s_median": round(statistics.median(batch_s), 3),
         "ask_decode_tell_s_median": round(
             statistics.median(w - b for w, b in zip(walls, batch_s, strict=True)), 3

@@ -68,7 +68,6 @@ def test_derived_scenes_share_the_static_part(static: StaticScene) -> None:
     assert np.all(scene.with_scales(np.full((20, 2), 9.0)).scale == MAX_SCALE)
 
 
-
 def test_substitution_takes_the_new_species_mean_and_keeps_the_given_scales(static: StaticScene) -> None:
     """z₀ becomes μ_j of the new species (scales applied once), scales are kept as given, and a
     species of another class is refused."""
