@@ -1,6 +1,6 @@
 """Does ``site`` cost what the lot needs, not what the file holds? Prints JSON.
 
-    NUMBA_NUM_THREADS=1 python benchmarks/bench_site_large.py [--extra-mb 50] [--repeat 3]
+    python benchmarks/bench_site_large.py [--extra-mb 50] [--repeat 3] [--threads-ab]
 
 Writes (once, cached by size in the temp folder) a merged PBF: the Helsinki extract plus at least
 ``--extra-mb`` MB of synthetic city blocks 6-60 km north of it (buildings with addresses, courtyard
@@ -8,8 +8,9 @@ multipolygons, streets, footways, parks with lawns, trees with species: tags the
 must keep), their ids interleaved with the extract's as in a real city file. Then times ``site``
 on the plain and on the merged file for two lots, a way (Vanha kirkkopuisto) and a multipolygon
 relation (Kaisaniemen puisto): read + build + rasterise in this process (median over repeats) and
-the whole ``greenscapes site`` command in a fresh process (median over as many runs). The target
-is merged <= 1.5 x plain for both lots.
+the whole ``greenscapes site`` command in a fresh process (median over as many runs), plain and
+merged runs alternated, each with the load average it met. The target is merged <= 1.5 x plain for
+both lots. ``--threads-ab`` also times the command with the PBF reader on one thread.
 """
 
 from __future__ import annotations
@@ -42,6 +43,12 @@ from greenscapes.site.site import build_site
 HELSINKI = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "osm" / "helsinki_center.osm.pbf"
 LOTS = ("way/28238099", "relation/6627217")
 TARGET_RATIO = 1.5
+#: ``python -c`` program: ``greenscapes`` with the PBF reader on one thread (cli first: it sets the
+#: BLAS threads before NumPy loads).
+ONE_THREAD = (
+    "from greenscapes.cli import main; import greenscapes.site.pbf as pbf; pbf._WORKERS = 1; "
+    "raise SystemExit(main())"
+)
 
 #: South-west corner of the synthetic city [deg]: 6 km north of the Helsinki extract.
 CITY_ORIGIN_LONLAT = (24.75, 60.235)
@@ -252,45 +259,84 @@ def merged_file(plain: Path, extra_mb: float) -> Path:
         blocks = math.ceil(blocks * extra_bytes / written * 1.02)
 
 
+def _load() -> float:
+    """The 1-minute load average: wall times follow it on a shared machine."""
+    return round(os.getloadavg()[0], 2)
+
+
 def _children_cpu_s() -> float:
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
     return usage.ru_utime + usage.ru_stime
 
 
-def _cli_s(path: Path, lot: str) -> tuple[float, float]:
-    """(wall, CPU) time [s] of ``greenscapes site`` on ``path`` in a fresh process, outputs written."""
+def _cli(path: Path, lot: str, one_thread: bool) -> dict[str, float]:
+    """Wall and CPU time [s] of ``greenscapes site`` on ``path`` in a fresh process, outputs
+    written; ``one_thread``: the PBF reader on one thread (its ``_WORKERS``)."""
     with tempfile.TemporaryDirectory() as tmp:
-        t0, c0 = time.perf_counter(), _children_cpu_s()
+        load, t0, c0 = _load(), time.perf_counter(), _children_cpu_s()
         command = ["site", str(path), "--lot", lot, "--out", tmp + "/o", "-q"]
-        subprocess.run([sys.executable, "-m", "greenscapes", *command], check=True)
-        return time.perf_counter() - t0, _children_cpu_s() - c0
+        entry = ["-c", ONE_THREAD, *command] if one_thread else ["-m", "greenscapes", *command]
+        subprocess.run([sys.executable, *entry], check=True)
+        return {"wall_s": time.perf_counter() - t0, "cpu_s": _children_cpu_s() - c0, "load": load}
 
 
-def time_site(path: Path, lot: str, repeat: int) -> dict[str, float | int]:
-    """Median read / build / rasterise wall times [s] of one lot, and CPU time of all three (all
-    threads); the feature count; median wall and CPU time of the whole command in a fresh
-    process. CPU times hold on a shared machine, where wall times follow its load."""
-    config = SiteConfig()
-    spec = LotSpec.parse(lot)
-    keys = ("read_s", "build_s", "rasterize_s", "total_s", "total_cpu_s")
-    times: dict[str, list[float]] = {k: [] for k in keys}
-    for _ in range(repeat):
-        c0, t0 = time.process_time(), time.perf_counter()
-        read = read_site_features(path, spec, config.margin_m)
-        t1 = time.perf_counter()
-        site = build_site(read, spec, config)
-        t2 = time.perf_counter()
-        rasterize_site(site, config)
-        t3, c3 = time.perf_counter(), time.process_time()
-        for key, value in zip(keys, (t1 - t0, t2 - t1, t3 - t2, t3 - t0, c3 - c0), strict=True):
-            times[key].append(value)
-    cli = [_cli_s(path, lot) for _ in range(repeat)]
+def _in_process(path: Path, lot: str) -> dict[str, float]:
+    """Read / build / rasterise wall times [s] of one lot in this process, the CPU time of all
+    three (all threads) and the features read."""
+    config, spec = SiteConfig(), LotSpec.parse(lot)
+    load, c0, t0 = _load(), time.process_time(), time.perf_counter()
+    read = read_site_features(path, spec, config.margin_m)
+    t1 = time.perf_counter()
+    site = build_site(read, spec, config)
+    t2 = time.perf_counter()
+    rasterize_site(site, config)
+    t3, c3 = time.perf_counter(), time.process_time()
     return {
         "features_read": len(read.features),
-        **{k: round(statistics.median(v), 4) for k, v in times.items()},
-        "cli_cold_with_outputs_s": round(statistics.median(wall for wall, _ in cli), 3),
-        "cli_cpu_s": round(statistics.median(cpu for _, cpu in cli), 3),
+        "read_s": t1 - t0,
+        "build_s": t2 - t1,
+        "rasterize_s": t3 - t2,
+        "total_s": t3 - t0,
+        "total_cpu_s": c3 - c0,
+        "load": load,
     }
+
+
+def _medians(runs: list[dict[str, float]]) -> dict[str, float | list[float]]:
+    """Median of each figure over ``runs``; the load average of each run."""
+    out: dict[str, float | list[float]] = {
+        key: round(statistics.median(run[key] for run in runs), 4) for key in runs[0] if key != "load"
+    }
+    out["load_1min"] = [run["load"] for run in runs]
+    return out
+
+
+def time_lot(files: dict[str, Path], lot: str, repeat: int, threads_ab: bool) -> dict[str, dict]:
+    """Medians of ``repeat`` runs of one lot on each of ``files``, in this process and as a
+    command (and, ``threads_ab``, as a command with the reader on one thread), the files
+    alternated run by run so that a change of the machine's load falls on both."""
+    for path in files.values():
+        read_site_features(path, LotSpec.parse(lot), SiteConfig().margin_m)  # numba's cache loaded
+    kinds = ("in_process", "cli", "cli_one_thread") if threads_ab else ("in_process", "cli")
+    runs: dict[str, dict[str, list]] = {name: {kind: [] for kind in kinds} for name in files}
+    for _ in range(repeat):
+        for name, path in files.items():
+            runs[name]["in_process"].append(_in_process(path, lot))
+    for _ in range(repeat):
+        for name, path in files.items():
+            runs[name]["cli"].append(_cli(path, lot, one_thread=False))
+            if threads_ab:
+                runs[name]["cli_one_thread"].append(_cli(path, lot, one_thread=True))
+    result: dict[str, dict] = {
+        name: {kind: _medians(r) for kind, r in by_kind.items()} for name, by_kind in runs.items()
+    }
+    plain, merged = result["plain"], result["merged"]
+    result["merged_over_plain"] = {
+        f"{kind}.{key}": round(merged[kind][key] / plain[kind][key], 2)
+        for kind in kinds
+        for key in (("total_s", "total_cpu_s") if kind == "in_process" else ("wall_s", "cpu_s"))
+    }
+    return result
 
 
 def main() -> None:
@@ -298,18 +344,15 @@ def main() -> None:
     parser.add_argument("--file", type=Path, default=HELSINKI)
     parser.add_argument("--extra-mb", type=float, default=50.0)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument(
+        "--threads-ab", action="store_true", help="also time the command with the reader on one thread"
+    )
     args = parser.parse_args()
     t0 = time.perf_counter()
     merged = merged_file(args.file, args.extra_mb)
     prepare = time.perf_counter() - t0
-    lots = {}
-    for lot in LOTS:
-        plain, big = time_site(args.file, lot, args.repeat), time_site(merged, lot, args.repeat)
-        ratios = {
-            k: round(big[k] / plain[k], 2)
-            for k in ("total_s", "total_cpu_s", "cli_cold_with_outputs_s", "cli_cpu_s")
-        }
-        lots[lot] = {"plain": plain, "merged": big, "merged_over_plain": ratios}
+    files = {"plain": args.file, "merged": merged}
+    lots = {lot: time_lot(files, lot, args.repeat, args.threads_ab) for lot in LOTS}
     result = {
         "benchmark": "site_large_file",
         "plain_file": args.file.name,
@@ -318,7 +361,7 @@ def main() -> None:
         "merged_mb": round(merged.stat().st_size / 1e6, 2),
         "prepare_s": round(prepare, 1),
         "repeat": args.repeat,
-        "load_average_1min": round(os.getloadavg()[0], 2),
+        "cpus": os.cpu_count(),
         "lots": lots,
         "target_merged_over_plain": TARGET_RATIO,
     }

@@ -14,9 +14,10 @@ import shapely
 
 from greenscapes.config import SiteConfig
 from greenscapes.errors import InputError
+from greenscapes.site import pbf as pbf_module
 from greenscapes.site.features import Feature, ReadResult
 from greenscapes.site.lot import LotSpec
-from greenscapes.site.pbf import PbfIndex
+from greenscapes.site.pbf import PbfIndex, Relation, Way
 from greenscapes.site.read import read_features, read_site_features
 from greenscapes.site.site import Site, build_site
 from tests.paths import HELSINKI, OSM_DIR
@@ -199,3 +200,62 @@ def test_block_reader_decodes_nodes_as_pyosmium(path: Path) -> None:
     lonlat = zip(nodes.ids.tolist(), nodes.lon_deg.tolist(), nodes.lat_deg.tolist(), strict=True)
     assert all(expected[i][:2] == (lon, lat) for i, lon, lat in lonlat)
     assert all(nodes.tags.get(i, {}) == tags for i, (_, _, tags) in expected.items())
+
+
+def _pyosmium_ways_and_relations(path: Path) -> tuple[dict[int, Way], dict[int, Relation]]:
+    ways, relations = {}, {}
+    for obj in osmium.FileProcessor(str(path), osmium.osm.WAY | osmium.osm.RELATION):
+        if isinstance(obj, osmium.osm.Way):
+            ways[obj.id] = Way(obj.id, [n.ref for n in obj.nodes], dict(obj.tags))
+        elif isinstance(obj, osmium.osm.Relation):
+            members = [(m.type, m.ref, m.role) for m in obj.members]
+            relations[obj.id] = Relation(obj.id, members, dict(obj.tags))
+    return ways, relations
+
+
+@pytest.mark.parametrize("rows", [pbf_module._SELECTED_ROWS, 7], ids=["room", "no room"])
+@pytest.mark.parametrize("path", [HELSINKI, MONACO, LONDON], ids=lambda p: p.name)
+def test_block_reader_decodes_ways_and_relations_as_pyosmium(
+    path: Path, rows: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(pbf_module, "_SELECTED_ROWS", rows)  # a selection that does not fit is rerun
+    ways, relations = _pyosmium_ways_and_relations(path)
+    with PbfIndex(path) as pbf:
+        assert pbf.ways(pbf.blobs_from("way"), ids=list(ways)) == ways
+        assert pbf.relations(pbf.blobs_from("relation"), ids=list(relations)) == relations
+        some = list(ways)[::41]
+        assert pbf.ways(pbf.blobs_holding("way", some), ids=some) == {i: ways[i] for i in some}
+
+
+@pytest.mark.parametrize("path", [HELSINKI, MONACO, LONDON], ids=lambda p: p.name)
+def test_block_reader_selects_by_place_and_reference_as_pyosmium(path: Path) -> None:
+    nodes = [
+        (n.id, n.location.x, n.location.y)
+        for n in osmium.FileProcessor(str(path), osmium.osm.NODE)
+        if isinstance(n, osmium.osm.Node)
+    ]
+    xs, ys = sorted(x for _, x, _ in nodes), sorted(y for _, _, y in nodes)
+    box_fixed = (xs[len(xs) // 3], ys[len(ys) // 3], xs[len(xs) // 2], ys[len(ys) // 2])
+    inside = [
+        i for i, x, y in nodes if box_fixed[0] <= x <= box_fixed[2] and box_fixed[1] <= y <= box_fixed[3]
+    ]
+    ways, relations = _pyosmium_ways_and_relations(path)
+    in_box = set(inside)
+    referencing = {i: w for i, w in ways.items() if in_box.intersection(w.nodes)}
+    members = {("n", i) for i in in_box} | {("w", i) for i in referencing}
+    holding = {i: r for i, r in relations.items() if any((t, ref) in members for t, ref, _ in r.members)}
+    with PbfIndex(path) as pbf:
+        x0, y0, x1, y1 = (v / 10_000_000 for v in box_fixed)
+        found = pbf.nodes_in_box((x0, y0, x1, y1), (x0, y0, x1, y1))
+        assert found.ids.tolist() == sorted(inside)
+        assert pbf.ways(pbf.blobs_from("way"), nodes=inside) == referencing
+        found_relations = pbf.relations(pbf.blobs_from("relation"), nodes=inside, ways=list(referencing))
+        assert found_relations == holding
+        multipolygons = {i: r for i, r in holding.items() if r.tags.get("type") == "multipolygon"}
+        assert (
+            pbf.relations(
+                pbf.blobs_from("relation"), ways=list(referencing), nodes=inside, types={"multipolygon"}
+            )
+            == multipolygons
+        )
+    assert referencing and holding and multipolygons

@@ -1,15 +1,21 @@
-"""The blocks of an OSM PBF file, found by the ids they start with, and their nodes read by place.
+"""The blocks of an OSM PBF file, found by the ids they start with, and their objects read by place
+or by id.
 
-pyosmium reads a PBF file in C++ from its first block to its last, and none of its filters selects
-by location. A site needs a few thousand objects of a city file of millions, found by where they
-lie; this module gives the lot-aware reader (:mod:`greenscapes.site.window`) what pyosmium lacks:
+pyosmium reads a PBF file in C++ from its first block to its last, builds every object and has no
+filter that selects by location. A site needs a few thousand objects of a city file of millions,
+found by where they lie; this module gives the lot-aware reader (:mod:`greenscapes.site.window`)
+what pyosmium lacks:
 
 * the blocks (*blobs*) of the file, each with the (type, id) it starts with, so that the blocks
-  which can hold given ids are found by bisection and handed to pyosmium alone
-  (:meth:`PbfIndex.blobs_holding`, :meth:`PbfIndex.blob_bytes`);
-* the ids, locations and tags of the nodes inside a lon/lat box, or of given ids, decoded with
-  numpy from the dense-node arrays, a block per thread
-  (:meth:`PbfIndex.nodes_in_box`, :meth:`PbfIndex.nodes_with_ids`).
+  which can hold given ids are found by bisection (:meth:`PbfIndex.blobs_holding`);
+* the nodes inside a lon/lat box or with given ids (:meth:`PbfIndex.nodes_in_box`,
+  :meth:`PbfIndex.nodes_with_ids`), the ways and relations with given ids or referencing given
+  nodes and ways (:meth:`PbfIndex.ways`, :meth:`PbfIndex.relations`): every block is inflated
+  (zlib) and walked by a numba kernel (:mod:`.pbf_decode`) on several threads, both releasing the
+  GIL; Python builds the few objects kept.
+
+Each pass inflates a block once. A block that holds objects of several types (the one where the
+nodes end and the ways begin, a small file's only one) is kept inflated for the next pass.
 
 Format: https://wiki.openstreetmap.org/wiki/PBF_Format. The file must be sorted by type, then id
 (nodes, ways, relations), as the extracts of Geofabrik, BBBike, osmium and osmconvert are. Files
@@ -33,42 +39,45 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
+from greenscapes.site import pbf_decode as kernels
+
 ObjectKind = Literal["node", "way", "relation"]
 _KIND_RANK: dict[ObjectKind, int] = {"node": 0, "way": 1, "relation": 2}
-#: PrimitiveGroup field → rank of the objects it holds (1 plain nodes, 2 dense nodes).
-_GROUP_RANK = {1: 0, 2: 0, 3: 1, 4: 2}
+#: PrimitiveGroup element field → rank of its type; plain nodes (1) and changesets (5) are refused.
+_GROUP_RANK = {2: 0, 3: 1, 4: 2}
+_PLAIN_NODES, _DENSE = 1, 2
+#: Relation MemberType → the type letter pyosmium gives a member.
+_MEMBER_TYPES = ("n", "w", "r")
 #: Required header features this reader understands; any other (history, ...) is refused.
 _KNOWN_FEATURES = frozenset({b"OsmSchema-V0.6", b"DenseNodes"})
 #: Optional header feature that moves node locations into the ways: nodes may be missing.
 _LOCATIONS_ON_WAYS = b"LocationsOnWays"
 #: PBF coordinates are in nanodegrees; osmium keeps 1e-7 degrees (its "fixed" unit).
-_NANODEG_PER_FIXED = 100
 _FIXED_PER_DEG = 10_000_000
+_DEFAULT_GRANULARITY = 100
 _HEADER_LENGTH_BYTES = 4
-#: Inflated bytes of a block read at a time while looking for its first id.
+#: Inflated bytes of a block read at a time while looking for its first id, and compressed bytes
+#: fed to the inflater at a time for them.
 _PROBE_BYTES = 64
+_PROBE_INPUT_BYTES = 4096
 #: Blob keys are ``rank << _RANK_SHIFT | id``: one integer orders (type, id).
 _RANK_SHIFT = 60
 _WORKERS = min(4, os.cpu_count() or 1)
+#: Blobs a worker thread takes at a time: a task costs about 15 µs, a node blob 300 µs.
+_BATCH_BLOBS = 8
 _MIN_ID = -(1 << 59)
+#: Elements a group selection has room for at first: the objects of an osmium block.
+_SELECTED_ROWS = 8000
+_NO_SPANS = np.empty((0, 2), np.int64)
+#: A box no location is in (1e-7 degrees): min > max.
+_NOWHERE = (1, 1, 0, 0)
 #: What a broken or unexpected block raises while it is parsed.
 _BROKEN = (IndexError, KeyError, ValueError, zlib.error)
 
-#: Bits of the sketch of the node ids of one blob (a Bloom filter with two hashes): 8 KiB, about
-#: one byte per node, 5 % false positives for the 8000 nodes of a block.
-_SKETCH_BITS = 1 << 16
-_HASH_MULTIPLIER = np.uint64(0x9E3779B97F4A7C15)
-
-
-class Selection(NamedTuple):
-    """Which nodes of a block to keep, and of those, whose tags to read (bool arrays)."""
-
-    keep: np.ndarray
-    with_tags: np.ndarray
-
-
-#: ``select(ids, lon_fixed, lat_fixed)`` → the :class:`Selection` of these nodes.
-NodeSelector = Callable[[np.ndarray, np.ndarray, np.ndarray], Selection]
+#: An id table for the kernels (:func:`~.pbf_decode.id_bits`): (bitmap, sorted ids).
+IdTable = tuple[np.ndarray, np.ndarray]
+#: (min lon, min lat, max lon, max lat) [deg].
+Box = tuple[float, float, float, float]
 
 
 class UnsupportedPbfError(Exception):
@@ -104,6 +113,34 @@ class Nodes:
         return int(self.ids.size)
 
 
+@dataclass(frozen=True, slots=True)
+class Way:
+    """A way of the file (the attributes osmium's writer reads)."""
+
+    id: int
+    nodes: list[int]
+    tags: dict[str, str]
+
+
+@dataclass(frozen=True, slots=True)
+class Relation:
+    """A relation of the file: members are (type letter ``n``/``w``/``r``, ref, role)."""
+
+    id: int
+    members: list[tuple[str, int, str]]
+    tags: dict[str, str]
+
+    def member_ways(self) -> Iterator[int]:
+        """The ids of the member ways."""
+        return (ref for kind, ref, _ in self.members if kind == "w")
+
+
+def id_table(ids: Collection[int] | np.ndarray) -> IdTable:
+    """The id table of ``ids`` that the kernels look ids up in."""
+    unique = np.unique(np.fromiter(ids, np.int64, len(ids)))
+    return kernels.id_bits(unique), unique
+
+
 class _Blob(NamedTuple):
     start: int  # offset of the length prefix that opens the blob
     data: int  # offset of the Blob message
@@ -114,6 +151,45 @@ class _Field(NamedTuple):
     number: int
     value: int  # the varint, or the start of a length-delimited field
     end: int  # the end of a length-delimited field, or the offset after the varint
+
+
+class _Group(NamedTuple):
+    """A PrimitiveGroup of a block: the rank of the type of its elements and its span."""
+
+    rank: int
+    start: int
+    end: int
+
+
+class _Span(NamedTuple):
+    """A group seen by a pass: its rank and, if it was decoded, its first and last id."""
+
+    rank: int
+    first: int | None = None
+    last: int | None = None
+
+
+class _Decoded(NamedTuple):
+    """What a pass keeps of one block, and the groups it saw."""
+
+    items: list
+    spans: list[_Span]
+
+
+class _FixedNodes(NamedTuple):
+    """Nodes of one DenseNodes group: ids, locations in osmium's 1e-7 degrees, tags of the tagged."""
+
+    ids: np.ndarray
+    lon: np.ndarray
+    lat: np.ndarray
+    tags: dict[int, dict[str, str]]
+
+
+class _BlobNodes(NamedTuple):
+    """The nodes a pass keeps of one blob, and the sketch of all its node ids (if asked for)."""
+
+    parts: list[_FixedNodes]
+    sketch: np.ndarray | None
 
 
 class PbfIndex:
@@ -135,8 +211,8 @@ class PbfIndex:
         try:
             header, *self._blobs = _scan_blobs(self._map)
             self._header_bytes = self._map[header.start : header.end]
-            _check_header(_inflate(self._map[header.data : header.end]))
-            self._keys = np.array([_first_key(self._map[b.data : b.end]) for b in self._blobs], np.int64)
+            _check_header(_inflate(self._map, header))
+            self._keys = np.array([_first_key(self._map, b) for b in self._blobs], np.int64)
         except _BROKEN as exc:
             self.close()
             raise UnsupportedPbfError(f"unreadable block structure ({exc})") from None
@@ -147,6 +223,7 @@ class PbfIndex:
             self.close()
             raise UnsupportedPbfError("blocks not sorted by type, then id")
         self._sketches: dict[int, np.ndarray] = {}  # blob → sketch of its node ids, from a sweep
+        self._mixed: dict[int, _Block] = {}  # blob → its block, if it holds several types
 
     def __enter__(self) -> PbfIndex:
         return self
@@ -158,6 +235,7 @@ class PbfIndex:
 
     def close(self) -> None:
         """Unmap the file."""
+        self._mixed.clear()
         self._map.close()
 
     def _first_starting_with(self, kind: ObjectKind) -> int:
@@ -186,9 +264,7 @@ class PbfIndex:
             self._map[self._blobs[i].start : self._blobs[i].end] for i in indices
         )
 
-    def nodes_in_box(
-        self, box_deg: tuple[float, float, float, float], tags_box_deg: tuple[float, float, float, float]
-    ) -> Nodes:
+    def nodes_in_box(self, box_deg: Box, tags_box_deg: Box) -> Nodes:
         """Every node inside ``box_deg`` (min lon, min lat, max lon, max lat, edges included),
         with the tags of those inside ``tags_box_deg``.
 
@@ -196,82 +272,261 @@ class PbfIndex:
         :meth:`nodes_with_ids` skips the blobs that cannot hold an id (a way of a cut extract
         lists nodes the file lacks).
         """
-        keep, tagged = _in_box(box_deg), _in_box(tags_box_deg)
-
-        def inside(ids: np.ndarray, lon: np.ndarray, lat: np.ndarray) -> Selection:
-            return Selection(keep(lon, lat), tagged(lon, lat))
-
+        boxes = np.array([_fixed_box(box_deg), _fixed_box(tags_box_deg)], np.int64)
+        select = _NodeSelection(boxes, np.empty(0, np.int64))
         indices = range(self._first_starting_with("way"))
-        nodes, sketches = self._nodes(indices, inside, sketch=True)
-        self._sketches.update(zip(indices, sketches, strict=True))
-        return nodes
+        parts = self._pass(indices, lambda block: _block_nodes(block, select, sketch=True))
+        self._sketches.update((i, blob.sketch) for i, (blob,) in zip(indices, parts, strict=True))
+        return _to_nodes([part for (blob,) in parts for part in blob.parts])
 
-    def nodes_with_ids(self, ids: Collection[int]) -> Nodes:
+    def nodes_with_ids(self, ids: Collection[int] | np.ndarray) -> Nodes:
         """The nodes with these ids that the file holds, with their tags."""
         wanted = np.unique(np.fromiter(ids, np.int64, len(ids)))
         blobs = self._blob_of("node", wanted)
         for i in np.unique(blobs).tolist():
             if i in self._sketches:
                 of_blob = np.flatnonzero(blobs == i)
-                blobs[of_blob[~_may_hold(self._sketches[i], wanted[of_blob])]] = -1
-        wanted = wanted[blobs >= 0]
+                blobs[of_blob[~kernels.may_hold(self._sketches[i], wanted[of_blob])]] = -1
+        select = _NodeSelection(np.array([_NOWHERE, _NOWHERE], np.int64), wanted[blobs >= 0])
+        indices = np.unique(blobs[blobs >= 0]).tolist()
+        parts = self._pass(indices, lambda block: _block_nodes(block, select, sketch=False))
+        return _to_nodes([part for (blob,) in parts for part in blob.parts])
 
-        def listed(node_ids: np.ndarray, lon: np.ndarray, lat: np.ndarray) -> Selection:
-            found = np.isin(node_ids, wanted, assume_unique=True)
-            return Selection(found, found)
+    def ways(
+        self, blobs: Sequence[int], ids: Collection[int] = (), nodes: Collection[int] | np.ndarray = ()
+    ) -> dict[int, Way]:
+        """id → way, of the ways of ``blobs`` with these ``ids`` or referencing these ``nodes``."""
+        by_id, by_ref = id_table(ids), id_table(nodes)
+        parts = self._pass(blobs, lambda block: _block_ways(block, by_id, by_ref))
+        return {way.id: way for part in parts for way in part}
 
-        return self._nodes(np.unique(blobs[blobs >= 0]).tolist(), listed, sketch=False)[0]
+    def relations(
+        self,
+        blobs: Sequence[int],
+        ids: Collection[int] = (),
+        nodes: Collection[int] | np.ndarray = (),
+        ways: Collection[int] = (),
+        types: Collection[str] | None = None,
+    ) -> dict[int, Relation]:
+        """id → relation, of the relations of ``blobs`` with these ``ids`` or with a member among
+        these ``nodes`` or ``ways``, and (unless ``types`` is ``None``) a ``type`` tag among
+        ``types``: the members of the others are not decoded (a bus route has hundreds)."""
+        tables = id_table(ids), id_table(nodes), id_table(ways)
+        parts = self._pass(blobs, lambda block: _block_relations(block, *tables, types))
+        return {relation.id: relation for part in parts for relation in part}
 
-    def _nodes(
-        self, indices: Sequence[int], select: NodeSelector, sketch: bool
-    ) -> tuple[Nodes, list[np.ndarray]]:
-        """The nodes ``select`` keeps of the blobs ``indices``, decoded on several threads, and
-        (``sketch``) the sketch of the ids of each blob."""
+    def _pass(self, indices: Sequence[int], decode: Callable[[_Block], _Decoded]) -> list[list]:
+        """What ``decode`` keeps of each of the blobs ``indices``, inflated and decoded on several
+        threads, after checking that the groups seen come sorted by type, then id."""
+        batches = [indices[i : i + _BATCH_BLOBS] for i in range(0, len(indices), _BATCH_BLOBS)]
 
-        def decode(i: int) -> tuple[Nodes, list[tuple[int, int]], np.ndarray | None]:
-            return _block_nodes(_inflate(self._map[self._blobs[i].data : self._blobs[i].end]), select, sketch)
+        def run(batch: Sequence[int]) -> list[_Decoded]:
+            return [decode(self._block(i)) for i in batch]
 
         try:
-            with ThreadPoolExecutor(min(_WORKERS, max(len(indices), 1))) as pool:
-                parts = list(pool.map(decode, indices))
+            with ThreadPoolExecutor(min(_WORKERS, max(len(batches), 1))) as pool:
+                parts = [part for done in pool.map(run, batches) for part in done]
         except _BROKEN as exc:
-            raise UnsupportedPbfError(f"unreadable node block ({exc})") from None
-        spans = [span for _, block_spans, _ in parts for span in block_spans]
-        if any(b[0] <= a[1] for a, b in itertools.pairwise(spans)):
-            raise UnsupportedPbfError("nodes not sorted by id")
-        sketches = [s for _, _, s in parts if s is not None]
-        return Nodes.concat([nodes for nodes, _, _ in parts]), sketches
+            raise UnsupportedPbfError(f"unreadable block ({exc})") from None
+        _check_sorted([span for part in parts for span in part.spans])
+        return [part.items for part in parts]
+
+    def _block(self, index: int) -> _Block:
+        """Blob ``index`` inflated; kept for the next pass if it holds several types."""
+        if index in self._mixed:
+            return self._mixed[index]
+        block = _Block(_inflate(self._map, self._blobs[index]))
+        if len({g.rank for g in block.groups}) > 1:
+            self._mixed[index] = block
+        return block
 
 
-def _in_box(box_deg: tuple[float, float, float, float]) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    """Which of the locations (osmium's 1e-7 degrees) lie inside ``box_deg``, edges included."""
+def _fixed_box(box_deg: Box) -> tuple[int, int, int, int]:
+    """A box in osmium's 1e-7 degrees."""
     x0, y0, x1, y1 = (round(v * _FIXED_PER_DEG) for v in box_deg)
-
-    def inside(lon: np.ndarray, lat: np.ndarray) -> np.ndarray:
-        return (lon >= x0) & (lon <= x1) & (lat >= y0) & (lat <= y1)
-
-    return inside
+    return x0, y0, x1, y1
 
 
-def _hashes(ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two bit positions in a sketch per id (multiplicative hashing)."""
-    h = ids.astype(np.uint64) * _HASH_MULTIPLIER
-    return (h >> np.uint64(48)).astype(np.intp), ((h >> np.uint64(32)) & np.uint64(0xFFFF)).astype(np.intp)
+def _check_sorted(spans: Sequence[_Span]) -> None:
+    """Raise :class:`UnsupportedPbfError` unless the groups come by type, and the decoded groups of
+    one type by increasing ids."""
+    if any(b.rank < a.rank for a, b in itertools.pairwise(spans)):
+        raise UnsupportedPbfError("objects not sorted by type")
+    decoded = [s for s in spans if s.first is not None]
+    if any(
+        a.rank == b.rank and a.last is not None and b.first is not None and b.first <= a.last
+        for a, b in itertools.pairwise(decoded)
+    ):
+        raise UnsupportedPbfError("objects not sorted by id")
 
 
-def _sketch(ids: np.ndarray) -> np.ndarray:
-    """A Bloom filter of ``ids`` (:data:`_SKETCH_BITS` bits, packed)."""
-    bits = np.zeros(_SKETCH_BITS, bool)
-    for positions in _hashes(ids):
-        bits[positions] = True
-    return np.packbits(bits)
+class _Block:
+    """An inflated PrimitiveBlock: its bytes, its groups, the scale of its node coordinates and,
+    decoded as they are asked for, its strings."""
+
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+        self.buf = np.frombuffer(data, np.uint8)
+        self.groups: list[_Group] = []
+        granularity, lat_offset, lon_offset = _DEFAULT_GRANULARITY, 0, 0
+        self._table: _Field | None = None
+        for f in _fields(data):  # 1 stringtable, 2 primitivegroup, 17 granularity, 19/20 offsets
+            if f.number == 1:
+                self._table = f
+            elif f.number == 2 and f.end > f.value:
+                self.groups.append(_Group(_group_rank(data, f.value), f.value, f.end))
+            elif f.number == 17:
+                granularity = f.value
+            elif f.number == 19:
+                lat_offset = _signed(f.value)
+            elif f.number == 20:
+                lon_offset = _signed(f.value)
+        #: granularity [nanodegrees], lat_offset, lon_offset [nanodegrees] (:func:`~.pbf_decode.dense_nodes`)
+        self.scale = np.array([granularity, lat_offset, lon_offset], np.int64)
+        self._spans: np.ndarray | None = None  # [start, end) of each string, once one is asked for
+        self._strings: dict[int, str] = {}
+
+    def string(self, index: int) -> str:
+        """String ``index`` of the block's string table."""
+        if index not in self._strings:
+            if self._spans is None:
+                table = self._table
+                self._spans = kernels.string_spans(self.buf, table.value, table.end) if table else _NO_SPANS
+            if not 0 <= index < len(self._spans):
+                raise IndexError(f"string {index} of {len(self._spans)}")
+            start, end = self._spans[index].tolist()
+            self._strings[index] = self.data[start:end].decode()
+        return self._strings[index]
+
+    def tags(self, keys: np.ndarray, vals: np.ndarray) -> dict[str, str]:
+        """Tags from their key and value string indices."""
+        if keys.size != vals.size:
+            raise ValueError("keys and values of different lengths")
+        return {self.string(k): self.string(v) for k, v in zip(keys.tolist(), vals.tolist(), strict=True)}
 
 
-def _may_hold(sketch: np.ndarray, ids: np.ndarray) -> np.ndarray:
-    """Whether each id may be among those sketched (``False``: surely not)."""
-    bits = np.unpackbits(sketch).view(bool)
-    first, second = _hashes(ids)
-    return bits[first] & bits[second]
+def _group_rank(data: bytes, start: int) -> int:
+    """Rank of the type of the elements of the PrimitiveGroup at ``start`` (its first field's)."""
+    key, _ = _varint(data, start)
+    element = key >> 3
+    if element == _PLAIN_NODES:
+        raise UnsupportedPbfError("nodes not dense")
+    if element not in _GROUP_RANK:
+        raise UnsupportedPbfError(f"a group of element field {element} (changesets?)")
+    return _GROUP_RANK[element]
+
+
+class _NodeSelection(NamedTuple):
+    """Which nodes a pass keeps: those in ``boxes[0]`` or ``listed``; the tags of those in
+    ``boxes[1]`` or listed (:func:`~.pbf_decode.dense_nodes`)."""
+
+    boxes: np.ndarray
+    listed: np.ndarray
+
+
+def _block_nodes(block: _Block, select: _NodeSelection, sketch: bool) -> _Decoded:
+    """The nodes ``select`` keeps of a block (one :class:`_BlobNodes`, with the sketch of all its
+    node ids if ``sketch``)."""
+    parts, spans = [], []
+    marks = np.zeros(kernels.SKETCH_BYTES if sketch else 0, np.uint8)
+    for group in block.groups:
+        if group.rank != 0:
+            spans.append(_Span(group.rank))
+            continue
+        for dense in _fields(block.data, group.start, group.end):
+            if dense.number != _DENSE:
+                raise UnsupportedPbfError("nodes not dense")
+            rows, ids, lon, lat, tagged, count, first, last, kv_start, kv_end = kernels.dense_nodes(
+                block.buf, dense.value, dense.end, block.scale, select.boxes, select.listed, marks
+            )
+            if count:
+                spans.append(_Span(0, first, last))
+                with_tags = tagged.any() and kv_end > kv_start  # else no node of the block has tags
+                tags = (
+                    _node_tags(block, (kv_start, kv_end), rows[tagged], ids[tagged], count)
+                    if with_tags
+                    else {}
+                )
+                parts.append(_FixedNodes(ids, lon, lat, tags))
+    return _Decoded([_BlobNodes(parts, marks if sketch else None)], spans)
+
+
+def _to_nodes(parts: Sequence[_FixedNodes]) -> Nodes:
+    """The nodes of ``parts``, in degrees, sorted by id; a node found twice is kept once."""
+    if not parts:
+        return Nodes.empty()
+    ids, first = np.unique(np.concatenate([p.ids for p in parts]), return_index=True)
+    lon = np.concatenate([p.lon for p in parts])[first] / _FIXED_PER_DEG
+    lat = np.concatenate([p.lat for p in parts])[first] / _FIXED_PER_DEG
+    return Nodes(ids, lon, lat, {k: v for p in parts for k, v in p.tags.items()})
+
+
+def _node_tags(
+    block: _Block, keys_vals: tuple[int, int], rows: np.ndarray, ids: np.ndarray, count: int
+) -> dict[int, dict[str, str]]:
+    """id → tags of the nodes ``rows`` (with ``ids``) of a DenseNodes group of ``count`` nodes
+    that have tags; ``keys_vals``: the span of the group's keys_vals."""
+    node_ids = dict(zip(rows.tolist(), ids.tolist(), strict=True))
+    out: dict[int, dict[str, str]] = {}
+    for row, key, value in kernels.dense_tags(block.buf, *keys_vals, rows, count).tolist():
+        out.setdefault(node_ids[row], {})[block.string(key)] = block.string(value)
+    return out
+
+
+def _select(
+    kernel: Callable[..., tuple[int, int, int]], block: _Block, group: _Group, *tables: IdTable
+) -> tuple[list[list[int]], int, int]:
+    """([start, end) of each element ``kernel`` keeps of ``group``, its first id, its last id):
+    :func:`~.pbf_decode.select_ways` or :func:`~.pbf_decode.select_relations`, run again with room
+    for all if they did not fit."""
+    out = np.empty((_SELECTED_ROWS, 2), np.int64)
+    kept, first, last = kernel(block.buf, group.start, group.end, *tables, out)
+    if kept > len(out):
+        out = np.empty((kept, 2), np.int64)
+        kernel(block.buf, group.start, group.end, *tables, out)
+    return out[:kept].tolist(), first, last
+
+
+def _block_ways(block: _Block, by_id: IdTable, by_ref: IdTable) -> _Decoded:
+    """The ways of a block with an id in ``by_id`` or a node in ``by_ref``."""
+    ways, spans = [], []
+    for group in block.groups:
+        if group.rank != 1:
+            spans.append(_Span(group.rank))
+            continue
+        found, first, last = _select(kernels.select_ways, block, group, by_id, by_ref)
+        spans.append(_Span(1, first, last))
+        for start, end in found:
+            way_id, keys, vals, refs = kernels.way_fields(block.buf, start, end)
+            ways.append(Way(way_id, refs.tolist(), block.tags(keys, vals)))
+    return _Decoded(ways, spans)
+
+
+def _block_relations(
+    block: _Block, by_id: IdTable, nodes: IdTable, ways: IdTable, types: Collection[str] | None
+) -> _Decoded:
+    """The relations of a block with an id in ``by_id`` or a member in ``nodes`` or ``ways``, of
+    these ``types`` (any if ``None``)."""
+    relations, spans = [], []
+    for group in block.groups:
+        if group.rank != 2:
+            spans.append(_Span(group.rank))
+            continue
+        found, first, last = _select(kernels.select_relations, block, group, by_id, nodes, ways)
+        spans.append(_Span(2, first, last))
+        for start, end in found:
+            rel_id, keys, vals, roles, refs, kinds = kernels.relation_fields(block.buf, start, end)
+            tags = block.tags(keys, vals)
+            if types is not None and tags.get("type") not in types:
+                continue
+            if not roles.size == refs.size == kinds.size:
+                raise ValueError("relation member arrays of different lengths")
+            members = [
+                (_MEMBER_TYPES[k], ref, block.string(role))
+                for role, ref, k in zip(roles.tolist(), refs.tolist(), kinds.tolist(), strict=True)
+            ]
+            relations.append(Relation(rel_id, members, tags))
+    return _Decoded(relations, spans)
 
 
 def _key(rank: int, object_id: int | np.ndarray) -> int | np.ndarray:
@@ -279,7 +534,7 @@ def _key(rank: int, object_id: int | np.ndarray) -> int | np.ndarray:
     return (rank << _RANK_SHIFT) + object_id
 
 
-def _varint(buf: bytes, pos: int) -> tuple[int, int]:
+def _varint(buf: bytes | mmap.mmap, pos: int) -> tuple[int, int]:
     """The varint at ``pos`` and the offset after it."""
     value = shift = 0
     while True:
@@ -333,18 +588,32 @@ def _scan_blobs(data: mmap.mmap) -> list[_Blob]:
     return blobs
 
 
-def _blob_payload(blob: bytes) -> tuple[bool, bytes]:
-    """(compressed?, bytes) of a Blob message: raw data or zlib data."""
-    for f in _fields(blob):
-        if f.number in (1, 3):
-            return f.number == 3, blob[f.value : f.end]
+def _payload(data: mmap.mmap, blob: _Blob) -> tuple[bool, int, int]:
+    """(compressed?, start, end) in ``data`` of the content of a Blob message: raw or zlib data.
+
+    Read in place: the fields before it are varints (raw_size), the content itself is not copied.
+    """
+    pos = blob.data
+    while pos < blob.end:
+        key, pos = _varint(data, pos)
+        if key & 7 == 0:
+            _, pos = _varint(data, pos)
+            continue
+        if key & 7 != 2:
+            raise ValueError(f"wire type {key & 7}")
+        length, pos = _varint(data, pos)
+        if pos + length > blob.end:
+            raise ValueError("field past the end of its message")
+        if key >> 3 in (1, 3):
+            return key >> 3 == 3, pos, pos + length
+        pos += length
     raise UnsupportedPbfError("blob compressed otherwise than with zlib")
 
 
-def _inflate(blob: bytes) -> bytes:
+def _inflate(data: mmap.mmap, blob: _Blob) -> bytes:
     """The content of a Blob message."""
-    compressed, payload = _blob_payload(blob)
-    return zlib.decompress(payload) if compressed else payload
+    compressed, start, end = _payload(data, blob)
+    return zlib.decompress(data[start:end]) if compressed else data[start:end]
 
 
 def _check_header(block: bytes) -> None:
@@ -358,56 +627,59 @@ def _check_header(block: bytes) -> None:
 
 
 class _Prefix:
-    """The content of a Blob message, inflated only as far as it is read."""
+    """The content of a Blob message, inflated only as far as it is read: its compressed bytes
+    are copied out of the file :data:`_PROBE_INPUT_BYTES` at a time."""
 
-    def __init__(self, blob: bytes) -> None:
-        compressed, self._payload = _blob_payload(blob)
+    def __init__(self, data: mmap.mmap, blob: _Blob) -> None:
+        compressed, self._next, self._end = _payload(data, blob)
+        self._data = data
         self._inflater = zlib.decompressobj() if compressed else None
-        self.data = b"" if compressed else self._payload
+        self._tail = b""  # input the inflater has not used yet
+        self.content = b"" if compressed else data[self._next : self._end]
 
     def upto(self, size: int) -> bytes:
         """At least ``size`` bytes of content (fewer at its end)."""
-        while self._inflater is not None and len(self.data) < size and self._payload:
-            self.data += self._inflater.decompress(self._payload, size - len(self.data))
-            self._payload = self._inflater.unconsumed_tail
-        return self.data
+        while self._inflater and len(self.content) < size and (self._tail or self._next < self._end):
+            stop = min(self._next + _PROBE_INPUT_BYTES, self._end)
+            chunk = self._tail + self._data[self._next : stop]
+            self._next = stop
+            self.content += self._inflater.decompress(chunk, size - len(self.content))
+            self._tail = self._inflater.unconsumed_tail
+        return self.content
 
 
-def _first_key(blob: bytes) -> int:
+def _first_key(data: mmap.mmap, blob: _Blob) -> int:
     """Key (:func:`_key`) of the first object of a PrimitiveBlock, inflating no further than it."""
-    prefix = _Prefix(blob)
+    prefix = _Prefix(data, blob)
     pos = 0
     while True:
-        data = prefix.upto(pos + _PROBE_BYTES)
-        key, pos = _varint(data, pos)
+        content = prefix.upto(pos + _PROBE_BYTES)
+        key, pos = _varint(content, pos)
         if key & 7 == 0:
-            _, pos = _varint(data, pos)
+            _, pos = _varint(content, pos)
             continue
-        length, pos = _varint(data, pos)
+        length, pos = _varint(content, pos)
         if key >> 3 == 2:  # the first PrimitiveGroup
             return _group_first_key(prefix.upto(pos + _PROBE_BYTES), pos)
         pos += length
 
 
 def _group_first_key(data: bytes, pos: int) -> int:
-    """Key (:func:`_key`) of the first object of the PrimitiveGroup at ``pos``.
+    """Key (:func:`_key`) of the first object of the PrimitiveGroup whose content starts at ``pos``.
 
-    Every element opens with its id (field 1): a Node's as a zigzag varint, a Way's or a
-    Relation's as a plain one; DenseNodes open with the packed id deltas, the first being the id.
+    Every element opens with its id (field 1): a Way's or a Relation's as a plain varint;
+    DenseNodes open with the packed id deltas, the first being the id as a zigzag varint.
     """
-    key, pos = _varint(data, pos)
-    group = key >> 3
-    if group not in _GROUP_RANK:
-        raise UnsupportedPbfError("changesets")
-    _, pos = _varint(data, pos)
+    rank = _group_rank(data, pos)
+    _, pos = _varint(data, pos)  # the element's key
+    _, pos = _varint(data, pos)  # and length
     element_key, pos = _varint(data, pos)
-    if element_key != (0x0A if group == 2 else 0x08):
+    if element_key != (0x0A if rank == 0 else 0x08):
         raise UnsupportedPbfError("element without a leading id")
-    if group == 2:
+    if rank == 0:
         _, pos = _varint(data, pos)  # length of the packed ids
     value, _ = _varint(data, pos)
-    object_id = _zigzag(value) if group in (1, 2) else _signed(value)
-    return int(_key(_GROUP_RANK[group], object_id))
+    return int(_key(rank, _zigzag(value) if rank == 0 else _signed(value)))
 
 
 def _zigzag(value: int) -> int:
@@ -417,129 +689,3 @@ def _zigzag(value: int) -> int:
 def _signed(value: int) -> int:
     """A varint read as int64 (two's complement)."""
     return value - (1 << 64) if value >= 1 << 63 else value
-
-
-def _uvarints(buf: np.ndarray) -> np.ndarray:
-    """The unsigned varints packed in ``buf`` (uint8), as uint64."""
-    if buf.size and buf[-1] >= 0x80:
-        raise ValueError("truncated packed varints")
-    last = buf < 0x80
-    if last.all():
-        return buf.astype(np.uint64)
-    ends = np.flatnonzero(last)
-    starts = np.empty_like(ends)
-    starts[0] = 0
-    starts[1:] = ends[:-1] + 1
-    lengths = ends - starts + 1
-    low = (buf & 0x7F).astype(np.uint64)
-    values = low[starts]
-    for k in range(1, int(lengths.max())):
-        longer = np.flatnonzero(lengths > k)
-        values[longer] |= low[starts[longer] + k] << np.uint64(7 * k)
-    return values
-
-
-def _delta_sums(buf: np.ndarray) -> np.ndarray:
-    """Zigzag-coded deltas packed in ``buf`` (uint8), summed up: the values (int64)."""
-    v = _uvarints(buf)
-    return np.cumsum((v >> np.uint64(1)).view(np.int64) ^ -(v & np.uint64(1)).view(np.int64))
-
-
-@dataclass(frozen=True, slots=True)
-class _DenseGroup:
-    """The DenseNodes of one PrimitiveBlock, as spans of its inflated bytes."""
-
-    block: bytes
-    fields: dict[int, _Field]  # 1 ids, 8 lat, 9 lon, 10 keys_vals
-    strings: _Field | None
-    granularity: int
-    lat_offset: int
-    lon_offset: int
-
-    def span(self, number: int) -> np.ndarray:
-        f = self.fields[number]
-        return np.frombuffer(self.block, np.uint8, f.end - f.value, f.value)
-
-    def fixed(self, raw: np.ndarray, offset: int) -> np.ndarray:
-        """PBF coordinates (units of ``granularity`` nanodegrees) → osmium's 1e-7 degrees,
-        divided truncating towards zero as libosmium does."""
-        if self.granularity == _NANODEG_PER_FIXED and offset == 0:
-            return raw
-        nanodeg = raw * self.granularity + offset
-        return np.sign(nanodeg) * (np.abs(nanodeg) // _NANODEG_PER_FIXED)
-
-    def tags(self, rows: np.ndarray, ids: np.ndarray) -> dict[int, dict[str, str]]:
-        """id → tags of the nodes ``rows`` (indices into this group) that have tags.
-
-        keys_vals lists, node after node, its (key, value) string indices and then a 0. A varint
-        0 is the byte 0 and no other varint holds that byte last, so the nodes are told apart
-        without decoding the list; only the pairs of ``rows`` are decoded.
-        """
-        if 10 not in self.fields or self.strings is None:
-            return {}
-        kv = self.span(10)
-        ends = np.flatnonzero(kv == 0)
-        if ends.size != ids.size:
-            raise ValueError("keys_vals does not list every node")
-        starts = np.concatenate(([0], ends[:-1] + 1))
-        tagged = rows[ends[rows] > starts[rows]]
-        if not tagged.size:
-            return {}
-        table = [
-            self.block[f.value : f.end] for f in _fields(self.block, self.strings.value, self.strings.end)
-        ]
-        out = {}
-        for i in tagged.tolist():
-            pairs = _uvarints(kv[starts[i] : ends[i]]).tolist()
-            out[int(ids[i])] = {
-                table[k].decode(): table[v].decode() for k, v in zip(pairs[::2], pairs[1::2], strict=True)
-            }
-        return out
-
-
-def _dense_groups(block: bytes) -> list[_DenseGroup]:
-    """The DenseNodes groups of an inflated PrimitiveBlock (ways and relations are skipped)."""
-    granularity, lat_offset, lon_offset = 100, 0, 0
-    strings: _Field | None = None
-    dense: list[dict[int, _Field]] = []
-    for f in _fields(block):
-        if f.number == 1:
-            strings = f
-        elif f.number == 2:
-            for g in _fields(block, f.value, f.end):
-                if g.number == 1:
-                    raise UnsupportedPbfError("nodes not dense")
-                if g.number == 2:
-                    dense.append({d.number: d for d in _fields(block, g.value, g.end)})
-        elif f.number == 17:
-            granularity = f.value
-        elif f.number == 19:
-            lat_offset = _signed(f.value)
-        elif f.number == 20:
-            lon_offset = _signed(f.value)
-    return [_DenseGroup(block, d, strings, granularity, lat_offset, lon_offset) for d in dense if 1 in d]
-
-
-def _block_nodes(
-    block: bytes, select: NodeSelector, sketch: bool
-) -> tuple[Nodes, list[tuple[int, int]], np.ndarray | None]:
-    """The nodes ``select`` keeps of an inflated PrimitiveBlock, (first id, last id) of each
-    group, and (``sketch``) the sketch of all its node ids."""
-    parts, spans, all_ids = [], [], []
-    for group in _dense_groups(block):
-        ids = _delta_sums(group.span(1))
-        if np.any(ids[1:] <= ids[:-1]):
-            raise UnsupportedPbfError("nodes not sorted by id")
-        lat = group.fixed(_delta_sums(group.span(8)), group.lat_offset)
-        lon = group.fixed(_delta_sums(group.span(9)), group.lon_offset)
-        if not ids.size == lat.size == lon.size:
-            raise ValueError("dense node arrays of different lengths")
-        selection = select(ids, lon, lat)
-        keep = np.flatnonzero(selection.keep)
-        with_tags = np.flatnonzero(selection.keep & selection.with_tags)
-        tags = group.tags(with_tags, ids) if with_tags.size else {}
-        parts.append(Nodes(ids[keep], lon[keep] / _FIXED_PER_DEG, lat[keep] / _FIXED_PER_DEG, tags))
-        spans.append((int(ids[0]), int(ids[-1])))
-        all_ids.append(ids)
-    sketched = _sketch(np.concatenate([np.empty(0, np.int64), *all_ids])) if sketch else None
-    return Nodes.concat(parts), spans, sketched

@@ -1,17 +1,19 @@
 """Read from an OSM PBF file what a site needs, not what the file holds.
 
 A city file holds millions of objects; a site needs the few thousand around its lot.
-:func:`read_window` reads in two passes and skips everything else before Python sees it, in C++
-(pyosmium's filters) or in numpy (:mod:`.pbf`). The file is still scanned once, its nodes by
-numpy and its ways by pyosmium (about 40 ms per MB); Python's work grows with the lot only.
+:func:`read_window` reads in two passes and skips everything else before Python sees it, in numba
+kernels (:mod:`.pbf`, :mod:`.pbf_decode`) or in C++ (pyosmium's filters). Every block of the file
+is still inflated and tested once (about 17 ms of CPU per MB, two thirds of it zlib's inflate,
+spread over the cores); Python's work grows with the lot only.
 
 1. *Locate the lot.* A ``way/ID``, ``relation/ID`` or ``node/ID`` is looked up in the blocks that
    can hold it (:meth:`~.pbf.PbfIndex.blobs_holding`); a ``key=value`` lot and the default (the
    largest ``leisure=park``) read the ways and relations through a C++ key or tag filter.
 2. *Read the window*: the site box (:func:`~.site.site_frame`) padded by :data:`WINDOW_PAD_M`. Its
-   nodes (:meth:`~.pbf.PbfIndex.nodes_in_box`), the ways and relations that reference them
-   (pyosmium's ``IdTracker.contains_filter``, in C++), and what these need to be complete: the
-   member ways of their multipolygons and the nodes of every way, looked up by id.
+   nodes (:meth:`~.pbf.PbfIndex.nodes_in_box`), the ways that reference them
+   (:meth:`~.pbf.PbfIndex.ways`), the multipolygons and boundaries that reference either
+   (:meth:`~.pbf.PbfIndex.relations`), and what these need to be complete: the member ways of the
+   relations and the nodes of every way, looked up by id.
 
 The objects of each pass are written into a small PBF file which :func:`~.osm.read_osm` reads like
 any other: a feature, its geometry and the warnings it causes are those of a full read. Files the
@@ -24,7 +26,7 @@ from __future__ import annotations
 import itertools
 import math
 import tempfile
-from collections.abc import Collection, Iterator
+from collections.abc import Collection, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,7 +40,7 @@ from greenscapes.errors import InputError
 from greenscapes.site.features import ReadResult
 from greenscapes.site.lot import Lot, LotSpec, choose_lot
 from greenscapes.site.osm import AREA_RELATION_TYPES, read_osm
-from greenscapes.site.pbf import Nodes, ObjectKind, PbfIndex, UnsupportedPbfError
+from greenscapes.site.pbf import Box, Nodes, ObjectKind, PbfIndex, Relation, UnsupportedPbfError, Way
 from greenscapes.site.site import site_frame
 
 #: Distance [m] the window reaches beyond the site box: a way crossing the box is found through
@@ -59,11 +61,6 @@ _DEFAULT_LOT_TAG = ("leisure", "park")
 _WAYS_AND_RELATIONS = osmium.osm.WAY | osmium.osm.RELATION
 _RANK = {osmium.osm.Node: 0, osmium.osm.Way: 1, osmium.osm.Relation: 2}
 _KINDS: dict[str, ObjectKind] = {"node": "node", "way": "way", "relation": "relation"}
-_ENTITY: dict[ObjectKind, osmium.osm.osm_entity_bits] = {
-    "node": osmium.osm.NODE,
-    "way": osmium.osm.WAY,
-    "relation": osmium.osm.RELATION,
-}
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,35 +72,13 @@ class _Node:
     tags: dict[str, str]
 
 
-@dataclass(frozen=True, slots=True)
-class _Way:
-    """A way copied out of the file (the attributes osmium's writer reads)."""
-
-    id: int
-    nodes: list[int]
-    tags: dict[str, str]
-
-
-@dataclass(frozen=True, slots=True)
-class _Relation:
-    """A relation copied out of the file: members are (type, ref, role)."""
-
-    id: int
-    members: list[tuple[str, int, str]]
-    tags: dict[str, str]
-
-    def member_ways(self) -> Iterator[int]:
-        """The ids of the member ways."""
-        return (ref for kind, ref, _ in self.members if kind == "w")
-
-
 @dataclass(slots=True)
 class _Objects:
     """OSM objects copied out of the file, to be written into a small one."""
 
     nodes: Nodes
-    ways: dict[int, _Way]
-    relations: dict[int, _Relation]
+    ways: dict[int, Way]
+    relations: dict[int, Relation]
 
     def refs(self) -> np.ndarray:
         """The node ids the ways list (with repeats)."""
@@ -134,7 +109,7 @@ def read_window(path: Path, spec: LotSpec, margin_m: float) -> ReadResult:
     return ReadResult(path=path, features=result.features, warnings=result.warnings)
 
 
-def _box_deg(lot: BaseGeometry, margin_m: float, pad_m: float) -> tuple[float, float, float, float]:
+def _box_deg(lot: BaseGeometry, margin_m: float, pad_m: float) -> Box:
     """(min lon, min lat, max lon, max lat) of the site box of ``lot``, widened by ``pad_m``."""
     frame, _, bounds_m = site_frame(lot, margin_m)
     edges = shapely.segmentize(shapely.box(*bounds_m), _EDGE_STEP_M)
@@ -163,23 +138,17 @@ class _Reader:
             self._check_order(spec)
             raise
 
-    def window_objects(
-        self, box_deg: tuple[float, float, float, float], outer_box_deg: tuple[float, float, float, float]
-    ) -> _Objects:
-        """The nodes in ``box_deg``, the ways and relations referencing them, and what they need
-        (the nodes in ``outer_box_deg`` come along, to spare most look-ups)."""
+    def window_objects(self, box_deg: Box, outer_box_deg: Box) -> _Objects:
+        """The nodes in ``box_deg``, the ways referencing them, the area relations referencing
+        either, and what they need (the nodes in ``outer_box_deg`` come along, to spare most
+        look-ups)."""
         nodes = self.pbf.nodes_in_box(outer_box_deg, box_deg)
-        tracker = osmium.IdTracker()
-        for node_id in nodes.ids[_inside(nodes, box_deg)].tolist():
-            tracker.add_node(node_id)
-        window = _Objects(nodes, {}, {})
-        for obj in self._objects(
-            self.pbf.blobs_from("way"), _WAYS_AND_RELATIONS, tracker.contains_filter(), _area_relations()
-        ):
-            if isinstance(obj, osmium.osm.Way):
-                tracker.add_way(obj.id)  # the relations after the ways see it
-            _add(window, obj)
-        return self._complete(window)
+        in_box = nodes.ids[_inside(nodes, box_deg)]
+        ways = self.pbf.ways(self.pbf.blobs_from("way"), nodes=in_box)
+        relations = self.pbf.relations(
+            self.pbf.blobs_from("relation"), nodes=in_box, ways=ways.keys(), types=AREA_RELATION_TYPES
+        )
+        return self._complete(_Objects(nodes, ways, relations))
 
     def read(self, objects: _Objects) -> ReadResult:
         """Features and skip counts of ``objects``, read as a file (:func:`~.osm.read_osm`)."""
@@ -234,9 +203,16 @@ class _Reader:
     def _look_up(self, objects: _Objects, kind: ObjectKind, ids: Collection[int]) -> None:
         """Add the ways or relations with these ids to ``objects``, reading only their blocks."""
         if ids:
-            blobs = self.pbf.blobs_holding(kind, ids)
-            for obj in self._objects(blobs, _ENTITY[kind], osmium.filter.IdFilter(ids)):
-                _add(objects, obj)
+            self._add_with_ids(objects, kind, ids, self.pbf.blobs_holding(kind, ids))
+
+    def _add_with_ids(
+        self, objects: _Objects, kind: ObjectKind, ids: Collection[int], blobs: Sequence[int]
+    ) -> None:
+        """Add the ways or relations of ``blobs`` with these ids to ``objects``."""
+        if kind == "way":
+            objects.ways.update(self.pbf.ways(blobs, ids=ids))
+        elif kind == "relation":
+            objects.relations.update(self.pbf.relations(blobs, ids=ids))
 
     def _check_order(self, spec: LotSpec) -> None:
         """Raise :class:`~.pbf.UnsupportedPbfError` if a lot may have been missed because the file is
@@ -245,11 +221,10 @@ class _Reader:
         nowhere = (0.0, 0.0, 0.0, 0.0)
         self.pbf.nodes_in_box(nowhere, nowhere)
         kind, ref_id = _parse_ref(spec.ref) if spec.ref else ("node", 0)
-        if kind != "node":
-            for _ in self._objects(
-                self.pbf.blobs_from("way"), _ENTITY[kind], osmium.filter.IdFilter([ref_id])
-            ):
-                raise UnsupportedPbfError(f"{kind}s not sorted by id")
+        found = _Objects(Nodes.empty(), {}, {})
+        self._add_with_ids(found, kind, [ref_id], self.pbf.blobs_from("way"))
+        if found.ways or found.relations:
+            raise UnsupportedPbfError(f"{kind}s not sorted by id")
 
     def _objects(
         self, blobs: Collection[int], entities: osmium.osm.osm_entity_bits, *filters: osmium.BaseFilter
@@ -267,7 +242,7 @@ class _Reader:
             yield obj
 
 
-def _reaching(objects: _Objects, box_deg: tuple[float, float, float, float]) -> _Objects:
+def _reaching(objects: _Objects, box_deg: Box) -> _Objects:
     """The objects that may reach into ``box_deg``: the ways whose nodes' bounds meet it, the
     relations whose member ways' bounds do (a multipolygon may enclose the box), the member ways of
     these, the nodes the kept ways need and the tagged nodes inside the box."""
@@ -291,7 +266,7 @@ def _reaching(objects: _Objects, box_deg: tuple[float, float, float, float]) -> 
     return kept
 
 
-def _way_bounds(nodes: Nodes, ways: dict[int, _Way]) -> dict[int, np.ndarray]:
+def _way_bounds(nodes: Nodes, ways: dict[int, Way]) -> dict[int, np.ndarray]:
     """way id → (min lon, min lat, max lon, max lat) of its nodes in ``nodes``, for the ways with
     at least one of them."""
     lengths = np.fromiter((len(w.nodes) for w in ways.values()), np.int64, len(ways))
@@ -321,13 +296,13 @@ def _union(rows: list[np.ndarray]) -> np.ndarray:
     return np.concatenate([stacked[:, :2].min(axis=0), stacked[:, 2:].max(axis=0)])
 
 
-def _meets(bounds: np.ndarray, box_deg: tuple[float, float, float, float]) -> bool:
+def _meets(bounds: np.ndarray, box_deg: Box) -> bool:
     """Whether (min lon, min lat, max lon, max lat) ``bounds`` meet ``box_deg``."""
     x0, y0, x1, y1 = box_deg
     return bool(bounds[0] <= x1 and bounds[2] >= x0 and bounds[1] <= y1 and bounds[3] >= y0)
 
 
-def _inside(nodes: Nodes, box_deg: tuple[float, float, float, float]) -> np.ndarray:
+def _inside(nodes: Nodes, box_deg: Box) -> np.ndarray:
     x0, y0, x1, y1 = box_deg
     return (nodes.lon_deg >= x0) & (nodes.lon_deg <= x1) & (nodes.lat_deg >= y0) & (nodes.lat_deg <= y1)
 
@@ -349,7 +324,7 @@ def _parse_ref(ref: str) -> tuple[ObjectKind, int]:
 def _add(objects: _Objects, obj: OSMEntity) -> None:
     """Copy a way or relation into ``objects`` (pyosmium's own objects die with the iteration)."""
     if isinstance(obj, osmium.osm.Way):
-        objects.ways[obj.id] = _Way(obj.id, [n.ref for n in obj.nodes], dict(obj.tags))
+        objects.ways[obj.id] = Way(obj.id, [n.ref for n in obj.nodes], dict(obj.tags))
     elif isinstance(obj, osmium.osm.Relation):
         members = [(m.type, m.ref, m.role) for m in obj.members]
-        objects.relations[obj.id] = _Relation(obj.id, members, dict(obj.tags))
+        objects.relations[obj.id] = Relation(obj.id, members, dict(obj.tags))
