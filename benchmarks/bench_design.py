@@ -45,7 +45,9 @@ def run(style: str, executor: str, generations: int, workers: int | None) -> dic
     config = RefineConfig(generations=generations, seed=0)
     search = start(encoding, objective, prior_metrics, config)
     setup_s = time.perf_counter() - t0
-    job = EvaluationJob.of(prior, None, None, SiteConfig(), EvaluatorConfig(), encoding.index)
+    job = EvaluationJob.of(
+        prior, None, None, SiteConfig(), EvaluatorConfig(), encoding.index, evaluator.fingerprint
+    )
     t1 = time.perf_counter()
     pool = make_executor(executor, job, workers)
     pool.evaluate(

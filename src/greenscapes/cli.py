@@ -37,14 +37,14 @@ class _Parser(argparse.ArgumentParser):
         raise ConfigError(f"{where + ': ' if where else ''}{message} (see --help)")
 
 
-def _positive(name: str):
+def _positive(name: str, what: str = "number of metres"):
     def parse(text: str) -> float:
         try:
             value = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
         if not math.isfinite(value) or value <= 0:
-            raise argparse.ArgumentTypeError(f"{name} must be a positive number of metres, got {text!r}")
+            raise argparse.ArgumentTypeError(f"{name} must be a positive {what}, got {text!r}")
         return value
 
     return parse
@@ -74,16 +74,7 @@ def _seed(text: str) -> int:
 
 
 def _factor(name: str):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(value) or value <= 0:
-            raise argparse.ArgumentTypeError(f"{name} must be a positive factor, got {text!r}")
-        return value
-
-    return parse
+    return _positive(name, "factor")
 
 
 def _non_negative(text: str) -> float:

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import json
 import math
 import multiprocessing
 import os
@@ -37,7 +36,6 @@ import numpy as np
 from greenscapes.config import SiteConfig
 from greenscapes.errors import ConfigError
 from greenscapes.evaluate import Evaluator, EvaluatorConfig
-from greenscapes.export.manifest import sha256_file
 from greenscapes.optimize.encoding import Decoded
 from greenscapes.scene import Scene, StaticScene
 from greenscapes.viewpoint import Viewpoints
@@ -63,7 +61,7 @@ class EvaluationJob:
     index
         (m,) the refined instances.
     fingerprint
-        :func:`site_fingerprint` of the caller's site.
+        The caller's :attr:`Evaluator.fingerprint <greenscapes.evaluate.Evaluator.fingerprint>`.
     """
 
     site_path: str | None
@@ -76,29 +74,23 @@ class EvaluationJob:
     fingerprint: str
 
     @classmethod
-    def of(cls, prior: Scene, site_path: Path | None, lot: str | None, site_config: SiteConfig,
-           evaluator_config: EvaluatorConfig, index: np.ndarray) -> EvaluationJob:  # fmt: skip
+    def of(
+        cls,
+        prior: Scene,
+        site_path: Path | None,
+        lot: str | None,
+        site_config: SiteConfig,
+        evaluator_config: EvaluatorConfig,
+        index: np.ndarray,
+        fingerprint: str,
+    ) -> EvaluationJob:
         """The job of a prior scene loaded from ``site_path`` / ``lot`` / ``site_config``."""
         arrays = {k: getattr(prior, k) for k in ("xy_m", "cls", "species", "z0", "scale", "existing")}
         values = {f.name: getattr(site_config, f.name) for f in dataclasses.fields(site_config)}
         fields = {k: dict(v) if isinstance(v, Mapping) else v for k, v in values.items()}
         path = None if site_path is None else str(site_path)
-        viewpoints, fingerprint = prior.static.viewpoints, site_fingerprint(prior.static)
+        viewpoints = prior.static.viewpoints
         return cls(path, lot, fields, evaluator_config, viewpoints, arrays, np.asarray(index), fingerprint)
-
-
-def site_fingerprint(static: StaticScene) -> str:
-    """SHA-256 over the site file's hash, the lot, the raster grid and the viewpoints."""
-    site, grid, vp = static.site, static.masks.grid, static.viewpoints
-    record = {
-        "file": sha256_file(site.source),
-        "lot": site.lot_id,
-        "bounds_m": [round(v, 6) for v in site.bounds_m],
-        "transform": [round(v, 9) for v in grid.transform[:6]],
-        "shape": list(grid.shape),
-        "viewpoints": np.round(np.column_stack([vp.xy_m, vp.azimuth_deg]), 6).tolist(),
-    }
-    return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
 
 
 @cache
@@ -125,11 +117,11 @@ class _Worker:
         path = None if job.site_path is None else Path(job.site_path)
         loaded = load_site(path, job.lot, SiteConfig(**job.site_config))
         static = StaticScene(loaded.site, loaded.masks, job.viewpoints, load_library())
-        if site_fingerprint(static) != job.fingerprint:
-            raise ConfigError(f"a worker loaded another site than the caller's ({loaded.site.source}, "
-                              f"{loaded.site.lot_id}): its file or configuration differs")  # fmt: skip
         with one_blas_thread():
             self.evaluator = Evaluator(static, job.evaluator_config)
+        if self.evaluator.fingerprint != job.fingerprint:
+            raise ConfigError(f"a worker loaded another site than the caller's ({loaded.site.source}, "
+                              f"{loaded.site.lot_id}): its file or configuration differs")  # fmt: skip
         self.prior = Scene(static=static, **job.prior)
         self.index = job.index
 
@@ -138,7 +130,7 @@ class _Worker:
         full_species, full_scale = self.prior.species.copy(), self.prior.scale.copy()
         full_species[self.index], full_scale[self.index] = species, scale
         with one_blas_thread():
-            return dict(self.evaluator.evaluate(self.prior.substituted(full_species, full_scale)).values)
+            return self.evaluator.values(self.prior.substituted(full_species, full_scale))
 
 
 class Executor(Protocol):

@@ -156,7 +156,7 @@ def run_design(
     search = (_load_checkpoint(checkpoint, key, resume) if resume is not None
               else start(encoding, objective, prior_metrics, request.refine))  # fmt: skip
     job = EvaluationJob.of(prior, path, loaded.lot_spec.describe() if lot else None, config, eval_config,
-                           encoding.index)  # fmt: skip
+                           encoding.index, evaluator.fingerprint)  # fmt: skip
     if search.generation < request.refine.generations and encoding.dimension:
         with progress.step(f"{request.executor} executor started"):
             executor = make_executor(request.executor, job, request.workers, request.scheduler)
