@@ -39,6 +39,7 @@ def run(style: str, executor: str, generations: int, workers: int | None) -> dic
     loaded = load_site(None, None, SiteConfig())
     prior = style_scene(loaded, style, 0, repaired=True)
     evaluator = Evaluator(prior.static, EvaluatorConfig())
+    evaluator.anchor(prior)
     prior_metrics = dict(evaluator.evaluate(prior).values)
     encoding = Encoding.of(prior, RepairField.from_masks(loaded.masks))
     objective = preset("targets")

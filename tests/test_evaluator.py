@@ -166,3 +166,21 @@ def test_no_viewpoints_no_view_metrics(evaluator: Evaluator, scene: Scene) -> No
     assert m.values["path_shade"] == evaluator.values(scene)["path_shade"]
     assert ev.values(s) == m.values and m.per_view == [] and m.buffers == []
     json.dumps(m.to_json(), allow_nan=False)
+
+
+def test_an_anchored_evaluator_agrees_with_a_plain_one(scene: Scene) -> None:
+    """Anchored on the scene, another scene's acoustic terms lie within the solver's stop of an
+    un-anchored Evaluator's (every other term to the bit), values() still equals evaluate(), and the
+    order of evaluation does not matter."""
+    plain, anchored = Evaluator(scene.static), Evaluator(scene.static)
+    anchored.anchor(scene)
+    other = _other_scene(scene)
+    got, want = anchored.values(other), plain.values(other)
+    for key in want:
+        if key.startswith("acoustic"):
+            assert got[key] == pytest.approx(want[key], abs=0.05)
+        else:
+            assert got[key] == want[key], key
+    assert anchored.evaluate(other).values == got
+    anchored.values(scene)
+    assert anchored.values(other) == got

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from greenscapes.sim.raycast import RayGeometry
-from greenscapes.sim.sky import canyon_svf, sky_view_factor
+from greenscapes.sim.sky import canyon_svf, disc_sky_view_factor, sky_view_factor
 from greenscapes.sim.skyline import flatness, periodicity, skyline_profile
-from greenscapes.sim.views import render_viewpoint
+from greenscapes.sim.views import fisheye_rays, open_rays, render_viewpoint, view_terms
 
 
 def _box(x0: float, y0: float, x1: float, y1: float) -> list[np.ndarray]:
@@ -100,3 +100,30 @@ def test_skyline_of_equal_crowns_at_equal_spacing_is_periodic(spacing_m: float) 
     f = 256 / math.tan(math.radians(45.0))
     assert score > 0.8
     assert wavelength_px == pytest.approx(f * spacing_m / distance, rel=0.05)
+
+
+def test_open_rays_give_the_full_casts_transmittance_bit_for_bit() -> None:
+    """A building across part of the sky and crowns in front of it and in the open: casting only the
+    rays that miss the building, against the crowns alone on the full geometry's grid, gives the
+    transmittance of the full cast at every valid pixel, bit for bit; the blocked rays read 0."""
+    crowns = [(8.0, 0.0, 6.0, 3.0, 3.0, 3.0, 0.3), (-6.0, 5.0, 7.0, 4.0, 3.0, 4.0, 0.5),
+              (20.0, 2.0, 5.0, 2.0, 2.0, 3.0, 0.2)]  # fmt: skip
+    building = [(_box(15.0, -20.0, 30.0, 20.0), 18.0)]
+    full = _geometry(crowns, building)
+    alone = _geometry([], building)
+    plants = RayGeometry.from_arrays(full.crown_centre_m, full.crown_axes_m, full.crown_tau, np.zeros(3),
+                                     np.zeros(3), [], [], grid_of=full)  # fmt: skip
+    xy = np.array([0.0, 0.0])
+    rays = open_rays(alone, xy, 1.6, 64)
+    assert 0 < (~rays.open).sum() < len(rays.open)
+    disc, eye = view_terms(full, xy, 1.6, 90.0, 64, (64, 16), vegetation=(plants, rays))
+    image = render_viewpoint(full, xy, 1.6, 90.0, 64, (64, 16))
+    valid = fisheye_rays(64)[1].reshape(64, 64)
+    assert np.array_equal(disc, image["fisheye_transmittance"][valid])
+    assert np.all(disc[~rays.open] == 0.0) and np.array_equal(eye, image["eye_cls"])
+    assert disc_sky_view_factor(disc, 64) == sky_view_factor(image["fisheye_transmittance"])
+    with pytest.raises(ValueError, match="beyond the other geometry's grid"):
+        RayGeometry.from_arrays(np.array([[500.0, 0.0, 5.0]]), np.ones((1, 3)), np.ones(1), np.zeros(1),
+                                np.zeros(1), [], [], grid_of=full)  # fmt: skip
+    with pytest.raises(ValueError, match="pixels in its disc"):
+        disc_sky_view_factor(disc[:-1], 64)

@@ -47,14 +47,20 @@ import numpy as np
 from greenscapes.plants.species import PLANT_CLASSES
 from greenscapes.scene import Scene, StaticScene
 from greenscapes.sim.acoustic_grid import AcousticConfig
-from greenscapes.sim.acoustics import DEFAULT_CONFIG, AcousticModel, AcousticResult, mean_attenuation_db
+from greenscapes.sim.acoustics import (
+    DEFAULT_CONFIG,
+    AcousticModel,
+    AcousticResult,
+    Crowns,
+    mean_attenuation_db,
+)
 from greenscapes.sim.biomass import biomass_kg
 from greenscapes.sim.raycast import RayGeometry, site_buildings
 from greenscapes.sim.shade import ShadeConfig, ShadeModel, ShadeResult
-from greenscapes.sim.sky import sky_view_factor
+from greenscapes.sim.sky import disc_sky_view_factor, sky_view_factor
 from greenscapes.sim.skyline import skyline_metrics
 from greenscapes.sim.sun import SunConfig, site_sun_path
-from greenscapes.sim.views import render_viewpoint, view_terms
+from greenscapes.sim.views import OpenRays, open_rays, render_viewpoint, view_terms
 
 if TYPE_CHECKING:
     from greenscapes.config import SiteConfig
@@ -190,6 +196,25 @@ class Evaluator:
         separately (in two processes), have the same fingerprint."""
         return site_fingerprint(self.static, self.config, self.site_config)
 
+    @cached_property
+    def _open_rays(self) -> list[OpenRays]:
+        """Per viewpoint, the fisheye rays that hit no building (:func:`open_rays`)."""
+        rings, heights = self.buildings
+        empty = np.zeros((0, 3))
+        alone = RayGeometry.from_arrays(empty, empty, np.zeros(0), np.zeros(0), np.zeros(0), rings, heights)
+        v, vp = self.config.views, self.static.viewpoints
+        return [open_rays(alone, xy, vp.eye_height_m, v.fisheye_px, v.projection) for xy in vp.xy_m]
+
+    def anchor(self, scene: Scene) -> None:
+        """Start every later acoustic solve from this scene's solution
+        (:meth:`~greenscapes.sim.acoustics.AcousticModel.anchor`): for refining it, whose candidates
+        lie near it. The metrics of a scene then depend on the anchor within the solver's stop (about
+        0.01 dB), never on the order of evaluation; every Evaluator of one refinement anchors on the
+        same prior."""
+        self._check_site(scene)
+        if len(self.acoustic_model.receivers_m):
+            self.acoustic_model.anchor(Crowns.from_scene(scene))
+
     def evaluate(self, scene: Scene) -> Metrics:
         """All terms of ``scene`` (which must stand on this Evaluator's site), with every view buffer
         and field for pictures."""
@@ -204,7 +229,8 @@ class Evaluator:
             b = render_viewpoint(geom, xy, vp.eye_height_m, float(az), v.fisheye_px, v.eye_px, v.projection,
                                  v.hfov_deg)  # fmt: skip
             buffers.append(b)
-            per_view.append(self._view_metrics(b["fisheye_transmittance"], b["eye_cls"]))
+            svf = sky_view_factor(b["fisheye_transmittance"], v.projection)
+            per_view.append(self._view_metrics(svf, b["eye_cls"]))
         clock.lap("views")
         shade = self.shade_model.evaluate(scene)
         clock.lap("shade")
@@ -223,13 +249,15 @@ class Evaluator:
         are absent (module docstring) are not computed."""
         self._check_site(scene)
         geom = RayGeometry.from_scene(scene, buildings=self.buildings)
+        plants = RayGeometry.from_scene(scene, buildings=([], []), grid_of=geom)
         v = self.config.views
         vp = self.static.viewpoints
-        per_view = [
-            self._view_metrics(*view_terms(geom, xy, vp.eye_height_m, float(az), v.fisheye_px, v.eye_px,
-                                           v.projection, v.hfov_deg))
-            for xy, az in zip(vp.xy_m, vp.azimuth_deg, strict=True)
-        ]  # fmt: skip
+        per_view = []
+        for xy, az, rays in zip(vp.xy_m, vp.azimuth_deg, self._open_rays, strict=True):
+            disc, eye_cls = view_terms(geom, xy, vp.eye_height_m, float(az), v.fisheye_px, v.eye_px,
+                                       v.projection, v.hfov_deg, (plants, rays))  # fmt: skip
+            svf = disc_sky_view_factor(disc, v.fisheye_px, v.projection)
+            per_view.append(self._view_metrics(svf, eye_cls))
         shade = self.shade_model.values(scene) if self.shade_model.has_paths else (math.nan, math.nan)
         acoustic = self.acoustic_model.attenuation(scene)
         return self._headline(per_view, shade, acoustic, biomass_kg(scene))
@@ -320,11 +348,11 @@ class Evaluator:
                 "or another raster, viewpoints or library)"
             )
 
-    def _view_metrics(self, transmittance: np.ndarray, eye_cls: np.ndarray) -> dict[str, float]:
-        """The view terms of one viewpoint from its fisheye transmittance and eye-level classes."""
+    def _view_metrics(self, svf: float, eye_cls: np.ndarray) -> dict[str, float]:
+        """The view terms of one viewpoint from its sky view factor and eye-level classes."""
         sky = skyline_metrics(eye_cls, self._target)
         return {
-            "svf": sky_view_factor(transmittance, self.config.views.projection),
+            "svf": svf,
             "skyline_flatness": sky["flatness"],
             "skyline_periodicity": sky["periodicity"],
             "skyline_wavelength_px": sky["wavelength_px"],

@@ -124,6 +124,8 @@ class _Worker:
                               f"{loaded.site.lot_id}): its file or configuration differs")  # fmt: skip
         self.prior = Scene(static=static, **job.prior)
         self.index = job.index
+        with one_blas_thread():
+            self.evaluator.anchor(self.prior)
 
     def values(self, species: np.ndarray, scale: np.ndarray) -> dict[str, float | None]:
         """The metrics of the prior with the refined instances' species and scales replaced."""

@@ -147,6 +147,7 @@ def run_design(
     eval_config = EvaluatorConfig()
     with progress.step("evaluator set up and prior scored") as info, one_blas_thread():
         evaluator = Evaluator(prior.static, eval_config)
+        evaluator.anchor(prior)  # as every worker does (parallel._Worker)
         prior_result = evaluator.evaluate(prior)
         info["detail"] = f"{len(prior)} plants"
     field_ = RepairField.from_masks(loaded.masks)

@@ -59,8 +59,10 @@ Site set-up (:class:`AcousticModel`, once per site):
 Per scene (:meth:`AcousticModel.evaluate`): voxelise the crowns, overwrite only the rows of A that
 touch vegetation (the CSR pattern is fixed; the rows of the previous scene are restored first), and
 solve with preconditioned conjugate gradients for the correction δ = Ē_with − Ē_free,
-A·δ = q − A·Ē_free, from δ = 0 (the free field as initial guess; never the previous scene's
-solution, so the metrics do not depend on the order of evaluation). The preconditioner is one
+A·δ = q − A·Ē_free, from δ = 0 (the free field as initial guess), or from the correction δ_a of a
+fixed reference planting set once by :meth:`AcousticModel.anchor` (a refinement anchors on its
+prior: its candidates then converge in about 3 iterations instead of 4). Never from the previous
+scene's solution, so the metrics do not depend on the order of evaluation. The preconditioner is one
 float32 V-cycle of the stage-2 hierarchy whose finest level is the vegetated matrix itself (its
 smoother sees the new rows, the coarse levels are those of the free field).
 
@@ -683,6 +685,7 @@ class AcousticModel:
         self._last_cells = np.zeros(0, dtype=np.int64)
         self._touched = np.zeros(0, dtype=np.int64)
         self._density = np.zeros(0)
+        self._anchor: np.ndarray | None = None
 
     def _free_field_amg(self) -> _VCycle:
         """Ē_free in two stages (module docstring); returns the stage-2 V-cycle."""
@@ -733,22 +736,28 @@ class AcousticModel:
         k, t = self._ear_k, self._ear_t
         return f[k] if t == 0.0 else (1.0 - t) * f[k] + t * f[min(k + 1, self.grid.shape[0] - 1)]
 
-    def _pcg(self, rhs: np.ndarray, base: np.ndarray, rtol: float, tol_db: float) -> tuple[np.ndarray, int]:
-        """Preconditioned conjugate gradients for A·x = ``rhs`` (A the working matrix) from x = 0.
+    def _pcg(
+        self, rhs: np.ndarray, base: np.ndarray, rtol: float, tol_db: float, x0: np.ndarray | None = None
+    ) -> tuple[np.ndarray, int]:
+        """Preconditioned conjugate gradients for A·x = ``rhs`` (A the working matrix) from x = ``x0``
+        (None: 0).
 
-        Stops after iteration k when ‖r_k‖ ≤ ``rtol``·‖rhs‖ and the receiver values E_r = ``base``_r
-        + x_k(r) all changed by at most ``tol_db`` [dB] over the iteration (module docstring; a
-        receiver with E_r ≤ 0 at k or k − 1 counts as unconverged). Returns x and k.
+        Stops after iteration k ≥ 1 when ‖r_k‖ ≤ ``rtol``·‖rhs‖ and the receiver values E_r =
+        ``base``_r + x_k(r) all changed by at most ``tol_db`` [dB] over the iteration (module
+        docstring; a receiver with E_r ≤ 0 at k or k − 1 counts as unconverged). Returns x and k.
 
         Written out (the textbook PCG recurrence) because ``scipy.sparse.linalg.cg`` can only stop on
         the residual, and pyamg's preconditioner wrapper spends two extra matrix products per call.
         """
-        x = np.zeros_like(rhs)
-        r = rhs.copy()
-        stop = rtol * float(np.linalg.norm(r))
+        stop = rtol * float(np.linalg.norm(rhs))
         if stop == 0.0:
-            return x, 0
-        level = base.copy()
+            return np.zeros_like(rhs), 0
+        if x0 is None:
+            x, r = np.zeros_like(rhs), rhs.copy()
+        else:
+            x = x0.copy()
+            r = rhs - self._matrix @ x
+        level = base + self.at_receivers(x)
         p = np.zeros_like(rhs)
         rho_prev = 1.0
         for k in range(1, self.config.max_iterations + 1):
@@ -793,6 +802,16 @@ class AcousticModel:
             self._vcycle.update_rows(np.concatenate([restored, touched]))
         self._last_cells, self._density, self._touched = cells, density, touched
 
+    def anchor(self, crowns: Crowns | None) -> None:
+        """Start every later solve from the correction δ_a of these crowns (module docstring), solved
+        now from δ = 0 (None: from δ = 0 again); a scene near them (a candidate of a refinement of
+        them) then converges in fewer iterations, and its metrics still do not depend on what was
+        solved before it."""
+        self._anchor = None
+        if crowns is not None:
+            self.set_vegetation(crowns)
+            self._anchor = self.solve_loaded()[0] - self.free
+
     def solve_loaded(self, rtol: float | None = None, tol_db: float | None = None) -> tuple[np.ndarray, int]:
         """Ē of the loaded vegetation: (size,) field and CG iterations (0 and Ē_free without any).
 
@@ -810,6 +829,7 @@ class AcousticModel:
             self._free_recv,
             self.config.rtol if rtol is None else rtol,
             self.config.receiver_tol_db if tol_db is None else tol_db,
+            self._anchor,
         )
         return self.free + correction, iterations
 

@@ -71,6 +71,18 @@ def _weights(size_px: int, projection: str) -> np.ndarray:
     return w
 
 
+@lru_cache(maxsize=16)
+def _disc(size_px: int, projection: str) -> tuple[np.ndarray, np.ndarray]:
+    """The (size, size) mask of the pixels inside the disc (ρ ≤ 1) and their weights of
+    :func:`fisheye_weights`, row-major; cached, read-only."""
+    w = _weights(size_px, projection)
+    inside = _rho(size_px) <= 1.0
+    disc_w = w[inside]
+    inside.setflags(write=False)
+    disc_w.setflags(write=False)
+    return inside, disc_w
+
+
 def _rho(size_px: int) -> np.ndarray:
     """(size, size) normalised radius ρ of the pixel centres."""
     c = (np.arange(size_px) + 0.5 - size_px / 2.0) / (size_px / 2.0)
@@ -93,10 +105,22 @@ def sky_view_factor(transmittance: np.ndarray, projection: str = "orthographic")
     float
         ψ ∈ [0, 1]; 1 for an all-sky image (exactly, up to rounding).
     """
-    t = np.asarray(transmittance, dtype=np.float64)
+    t = np.asarray(transmittance)
     if t.ndim != 2 or t.shape[0] != t.shape[1]:
         raise ValueError(f"fisheye buffer must be square (size, size), got shape {t.shape}")
-    w = _weights(t.shape[0], projection)
+    return disc_sky_view_factor(t[_disc(t.shape[0], projection)[0]], t.shape[0], projection)
+
+
+def disc_sky_view_factor(
+    disc_transmittance: np.ndarray, size_px: int, projection: str = "orthographic"
+) -> float:
+    """:func:`sky_view_factor` of the pixels inside the disc alone (ρ ≤ 1, row-major: the valid
+    pixels of :func:`~greenscapes.sim.views.fisheye_rays`), ψ = Σ_p w_p·T_p; the same value, bit for
+    bit, without the image. NaN counts as 0."""
+    w = _disc(int(size_px), projection)[1]
+    t = np.asarray(disc_transmittance, dtype=np.float64)
+    if t.shape != w.shape:
+        raise ValueError(f"a {size_px} px fisheye has {len(w)} pixels in its disc, got shape {t.shape}")
     return float(np.sum(w * np.nan_to_num(t, nan=0.0)))
 
 

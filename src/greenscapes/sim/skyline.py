@@ -9,6 +9,8 @@ chosen for eye-level buffers of a few hundred pixels.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 #: Class code of sky pixels in a segmentation buffer.
@@ -158,12 +160,20 @@ def target_profile(
 ) -> np.ndarray:
     """The default target, detrended and phase-aligned to the skyline y (see :func:`target_fit`)."""
     d = detrend(y)
-    x = np.arange(d.size, dtype=np.float64)
-    omega = 2.0 * np.pi / wavelength_px
-    basis = np.column_stack([detrend(np.sin(omega * x)), detrend(np.cos(omega * x))])
+    basis = _sinusoid_basis(d.size, float(wavelength_px))
     (a, b), *_ = np.linalg.lstsq(basis, d, rcond=None)
     phi = np.arctan2(b, a) if np.hypot(a, b) > 0.0 else 0.0
     return amplitude_px * (np.cos(phi) * basis[:, 0] + np.sin(phi) * basis[:, 1])
+
+
+@lru_cache(maxsize=8)
+def _sinusoid_basis(n: int, wavelength_px: float) -> np.ndarray:
+    """(n, 2) the detrended sin(2πx/λ) and cos(2πx/λ), x = 0 … n − 1; cached, read-only."""
+    x = np.arange(n, dtype=np.float64)
+    omega = 2.0 * np.pi / wavelength_px
+    basis = np.column_stack([detrend(np.sin(omega * x)), detrend(np.cos(omega * x))])
+    basis.setflags(write=False)
+    return basis
 
 
 def target_fit(

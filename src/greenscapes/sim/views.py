@@ -17,12 +17,14 @@ Frame: local metres, x east, y north, z up; azimuths [°] clockwise from north (
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
 from greenscapes.sim.column_cast import cast_columns, column_slopes
+from greenscapes.sim.ray_primitives import BUILDING
 from greenscapes.sim.raycast import SKY, RayGeometry, cast_rays, ray_sectors, reach_table
 from greenscapes.viewpoint import Viewpoints
 
@@ -150,6 +152,40 @@ def render_viewpoint(
     return out
 
 
+@dataclass(frozen=True)
+class OpenRays:
+    """The valid fisheye rays of one viewpoint that miss every building (:func:`open_rays`).
+
+    Attributes
+    ----------
+    open
+        (k,) bool over the valid pixels of :func:`fisheye_rays`.
+    directions, sectors
+        (o, 3) C-contiguous unit directions and (o,) azimuth sectors of the open rays.
+    """
+
+    open: np.ndarray
+    directions: np.ndarray
+    sectors: np.ndarray
+
+
+def open_rays(
+    buildings: RayGeometry, xy_m: np.ndarray, eye_height_m: float, fisheye_px: int = 256,
+    projection: str = "orthographic",
+) -> OpenRays:  # fmt: skip
+    """The fisheye rays from (x, y, eye height) [m] that hit no building of ``buildings`` (a geometry
+    of the site's buildings alone).
+
+    A ray that hits an opaque surface has transmittance 0 whatever else it crosses
+    (:mod:`~greenscapes.sim.raycast`), so the others read 0 for every planting and are not cast again
+    (:func:`view_terms`).
+    """
+    origin = np.array([float(xy_m[0]), float(xy_m[1]), float(eye_height_m)])
+    is_open = _fisheye_cast(buildings, origin, fisheye_px, projection)[0] != BUILDING
+    sel, sectors = _valid_rays(fisheye_px, projection)
+    return OpenRays(is_open, np.ascontiguousarray(sel[is_open]), np.ascontiguousarray(sectors[is_open]))
+
+
 def view_terms(
     geom: RayGeometry,
     xy_m: np.ndarray,
@@ -159,16 +195,29 @@ def view_terms(
     eye_px: tuple[int, int] = (512, 128),
     projection: str = "orthographic",
     hfov_deg: float = 90.0,
+    vegetation: tuple[RayGeometry, OpenRays] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Only what the view metrics read: the (N, N) ``fisheye_transmittance`` and the (h, w)
-    ``eye_cls`` of :func:`render_viewpoint` (the same arrays, value for value), without the
-    instance and distance buffers."""
+    """Only what the view metrics read: the (k,) ``fisheye_transmittance`` of the valid pixels
+    (:func:`fisheye_rays`, row-major) and the (h, w) ``eye_cls`` of :func:`render_viewpoint` (the same
+    values), without the instance and distance buffers.
+
+    ``vegetation``: the scene's crowns and trunks alone on ``geom``'s grid
+    (:meth:`RayGeometry.from_scene` with ``grid_of``) and this viewpoint's :func:`open_rays`. The
+    fisheye then casts only the rays that miss every building, against the vegetation (no wall
+    tests): T = 0 on the others, and on these the same crowns are crossed in the same order, so the
+    transmittance is the same, bit for bit.
+    """
     origin = np.array([float(xy_m[0]), float(xy_m[1]), float(eye_height_m)])
-    _, valid, _ = fisheye_rays(fisheye_px, projection)
-    trans = _fisheye_cast(geom, origin, fisheye_px, projection)[2]
+    if vegetation is None:
+        trans = _fisheye_cast(geom, origin, fisheye_px, projection)[2]
+    else:
+        plants, rays = vegetation
+        trans = np.zeros(len(rays.open), dtype=np.float32)
+        trans[rays.open] = cast_rays(plants, origin, rays.directions, reach=reach_table(plants, origin),
+                                     sectors=rays.sectors)[2]  # fmt: skip
     w, h = eye_px
     eye, slopes = _eye_columns(w, h, float(hfov_deg), float(azimuth_deg))
-    return _scatter(trans, valid, np.nan, np.float32, fisheye_px), cast_columns(geom, origin, eye, slopes)[0]
+    return trans, cast_columns(geom, origin, eye, slopes)[0]
 
 
 def render_all(
