@@ -79,6 +79,19 @@ def test_every_executor_writes_the_same_files(serial: Path, tmp_path: Path) -> N
         assert _files(out) == _files(serial), (executor, workers)
 
 
+def test_a_running_dask_scheduler_by_address_writes_the_same_files(serial: Path, tmp_path: Path) -> None:
+    """--scheduler ADDRESS: a scheduler and one worker started as the dask-scheduler and dask-worker
+    commands would be (separate processes), the run sent to it by address."""
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        out = tmp_path / "scheduler"
+        args = [*ARGS, "--generations", "3", "--executor", "dask", "--scheduler", cluster.scheduler_address,
+                "--out", str(out)]  # fmt: skip
+        assert main(args) == 0
+    assert _files(out) == _files(serial)
+
+
 def test_resume_after_kill_9_ends_with_the_uninterrupted_files(serial: Path, tmp_path: Path) -> None:
     out = tmp_path / "killed"
     env = dict(os.environ, PYTHONUNBUFFERED="1")

@@ -106,6 +106,13 @@ def history_csv(rows: list[dict[str, Any]]) -> str:
     return buffer.getvalue()
 
 
+def _generation_text(row: dict[str, Any]) -> str:
+    """A generation's progress: the best cost and its terms, the mean, substitutions, wall time."""
+    terms = ", ".join(f"{k[5:]} {v:.3g}" for k, v in row.items() if k.startswith("term_"))
+    return (f"best cost {row['best_cost']:.4g} ({terms}), mean {row['mean_cost']:.4g}, "
+            f"{row['substitutions']} substitutions, {row['wall_s']:.2f} s")  # fmt: skip
+
+
 def run_design(
     path: Path | None,
     lot: str | None,
@@ -161,15 +168,13 @@ def run_design(
     if search.generation < request.refine.generations and encoding.dimension:
         with progress.step(f"{request.executor} executor started"):
             executor = make_executor(request.executor, job, request.workers, request.scheduler)
+        total = request.refine.generations
         try:
-            while search.generation < request.refine.generations:
-                row = step(search, encoding, objective, executor.evaluate, request.refine)
-                _save_checkpoint(checkpoint, key, search)
-                g, total = row["generation"], request.refine.generations
-                progress.line(
-                    f"generation {g}/{total}: best cost {row['best_cost']:.4g}, mean {row['mean_cost']:.4g}, "
-                    f"{row['substitutions']} substitutions, {row['wall_s']:.2f} s"
-                )
+            with progress.bar("generation", total, search.generation) as update:
+                while search.generation < total:
+                    row = step(search, encoding, objective, executor.evaluate, request.refine)
+                    _save_checkpoint(checkpoint, key, search)
+                    update(row["generation"], _generation_text(row))
         finally:
             executor.close()
     refined = encoding.scene(search.best.decoded)
