@@ -1,7 +1,8 @@
-"""Draw docs/styles_contact_sheet.png: formal, picturesque and modernist proposals on two
-Helsinki parks (Kaisaniemen puisto and Esplanadinpuisto), the style engine's own images.
+"""Draw docs/styles_contact_sheet.png: the main styles' proposals (the style engine's own images) on
+the demo site (Vanha kirkkopuisto), Kaisaniemen puisto, Esplanadinpuisto, the largest park of the
+Monaco extract and Finsbury Circus Gardens (London).
 
-    python scripts/make_contact_sheet.py [--seed 1] [--styles formal,picturesque,modernist]
+    python scripts/make_contact_sheet.py [--seed 1] [--styles formal,picturesque,modernist,...]
 """
 
 from __future__ import annotations
@@ -19,22 +20,28 @@ from greenscapes.pipeline import load_site
 from greenscapes.site.raster import conditioning_image
 
 REPO = Path(__file__).resolve().parents[1]
-HELSINKI = REPO.parent / "shared" / "data" / "osm" / "helsinki_center.osm.pbf"
-SITES = (("relation/6627217", "Kaisaniemen puisto"), ("way/28328802", "Esplanadinpuisto"))
-TILE_W_PX = 600
+OSM = REPO.parent / "shared" / "data" / "osm"
+SITES = (
+    (None, None, "Vanha kirkkopuisto (demo)"),
+    (OSM / "helsinki_center.osm.pbf", "relation/6627217", "Kaisaniemen puisto"),
+    (OSM / "helsinki_center.osm.pbf", "way/28328802", "Esplanadinpuisto"),
+    (OSM / "monaco.osm.pbf", None, "Monaco, largest park"),
+    (OSM / "london_moorgate.osm.pbf", "way/23105395", "Finsbury Circus"),
+)
+TILE_W_PX = 420
 LABEL_PX = 22
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--styles", default="formal,picturesque,modernist")
+    parser.add_argument("--styles", default="formal,picturesque,modernist,woodland,infrastructural")
     parser.add_argument("--out", type=Path, default=REPO / "docs" / "styles_contact_sheet.png")
     args = parser.parse_args()
     names = args.styles.split(",")
     rows: list[list[tuple[str, Image.Image]]] = []
-    for lot, title in SITES:
-        loaded = load_site(HELSINKI, lot, SiteConfig())
+    for path, lot, title in SITES:
+        loaded = load_site(path, lot, SiteConfig())
         ctx = loaded.context()
         base = conditioning_image(loaded.masks)
         r, c = np.nonzero(loaded.masks.lot)

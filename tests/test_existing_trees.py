@@ -13,7 +13,7 @@ from scipy.ndimage import distance_transform_edt
 from greenscapes.cli import main
 from greenscapes.config import SiteConfig
 from greenscapes.layout.existing import TREE_ROW_SPACING_M
-from greenscapes.layout.repair import RepairField, Standing, repair, violations
+from greenscapes.layout.repair import DEFAULT_SPACING_FACTOR, RepairField, Standing, repair, violations
 from greenscapes.pipeline import load_site
 from greenscapes.plants.species import PLANT_CLASSES
 from greenscapes.site.raster import PALETTE_RGB, conditioning_image
@@ -116,7 +116,8 @@ def test_repair_pushes_new_plants_off_a_standing_tree_which_never_moves() -> Non
     fixed = repair(xy, radius, cls, field, standing=standing)
     assert fixed.kept.all() and fixed.status.tolist() == ["moved", "kept"]
     # pushed along x away from the trunk, by the whole of D − d: the standing tree does not move
-    assert np.linalg.norm(fixed.xy_m[0] - centre) >= 0.75 * (4.0 + 3.0) - 1e-6
+    s = DEFAULT_SPACING_FACTOR[("large_tree", "large_tree")]
+    assert np.linalg.norm(fixed.xy_m[0] - centre) >= s * (4.0 + 3.0) - 1e-6
     assert fixed.xy_m[0, 0] > centre[0]
     assert (violations(fixed.xy_m, radius, cls, field, standing=standing) == "").all()
     assert (violations(fixed.xy_m, radius, cls, field) == "").all()

@@ -127,7 +127,8 @@ def brute_force_problems(
         if blocked(p + np.vstack([disc, ring])).any():
             problems.append(f"{k}: footprint")
     shrub = cls == SHRUB
-    s = np.where(shrub[:, None] != shrub[None, :], 0.5, 0.75)
+    # trees with trees 0.6, shrubs with shrubs 0.75, a tree with a shrub 0.5
+    s = np.where(shrub[:, None] != shrub[None, :], 0.5, np.where(shrub[:, None], 0.75, 0.6))
     need = np.maximum(s * (radius[:, None] + radius[None, :]), 1.0)
     dist = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
     problems += [f"{i}, {j}: spacing" for i, j in zip(*np.nonzero(np.triu(dist < need, 1)), strict=True)]
@@ -257,7 +258,7 @@ def test_tree_on_a_path_moves_until_its_footprint_is_clear(path_site) -> None:
 @pytest.mark.parametrize(
     ("cls", "radius", "spacing_m"),
     [
-        ((1, 1), (3.0, 3.0), 0.75 * 6.0),
+        ((1, 1), (3.0, 3.0), 0.6 * 6.0),
         ((0, SHRUB), (6.0, 1.5), 0.5 * 7.5),
         ((SHRUB, SHRUB), (0.5, 0.5), 1.0),
     ],
@@ -277,7 +278,7 @@ def test_coincident_pair_is_split_along_x() -> None:
     result = repair(
         np.array([[30.0, 30.0]] * 2), np.array([3.0, 3.0]), np.array([1, 1]), RepairField.from_masks(masks)
     )
-    np.testing.assert_allclose(result.xy_m, [[27.75, 30.0], [32.25, 30.0]], atol=1e-5)
+    np.testing.assert_allclose(result.xy_m, [[28.2, 30.0], [31.8, 30.0]], atol=1e-5)
 
 
 @pytest.fixture(scope="module")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment
@@ -12,7 +14,7 @@ from greenscapes.layout.context import SiteContext
 from greenscapes.layout.extract import extract_instances
 from greenscapes.layout.instances import Instances
 from greenscapes.layout.procedural import propose
-from greenscapes.layout.styles import STYLE_ORDER, load_styles, parse_mix, resolve_style
+from greenscapes.layout.styles import STYLE_ORDER, Irregularity, Style, load_styles, parse_mix, resolve_style
 from greenscapes.layout.vlm import annotation_prompts
 from greenscapes.pipeline import LoadedSite, load_site
 from greenscapes.plants.species import PLANT_CLASSES
@@ -110,28 +112,42 @@ def test_same_seed_same_proposal(site: tuple[LoadedSite, SiteContext, np.ndarray
     assert not np.array_equal(a.truth.uv_px, c.truth.uv_px)
 
 
-def test_formal_is_symmetric_about_the_main_axis(site: tuple[LoadedSite, SiteContext, np.ndarray]) -> None:
-    loaded, ctx, base = site
-    truth = propose(ctx, base, load_styles()["formal"], 0).truth
+def _mirror_gaps(loaded: LoadedSite, ctx: SiteContext, base: np.ndarray, style: Style) -> np.ndarray:
+    """Per plant, the distance [m] from its mirror image about the main axis to the nearest plant."""
+    truth = propose(ctx, base, style, 0).truth
     xy = truth.xy_m(loaded.masks.grid) - np.array(ctx.centre_m)
     c, s = np.cos(ctx.axis_rad), np.sin(ctx.axis_rad)
     st = np.column_stack([xy @ [c, s], xy @ [-s, c]])
     mirrored = st * [1.0, -1.0]
-    d = np.min(np.hypot(*(st[:, None, :] - mirrored[None, :, :]).transpose(2, 0, 1)), axis=1)
-    assert np.median(d) < 1e-6 and np.mean(d < 1e-6) > 0.95
+    return np.min(np.hypot(*(st[:, None, :] - mirrored[None, :, :]).transpose(2, 0, 1)), axis=1)
+
+
+def test_formal_is_symmetric_about_the_main_axis(site: tuple[LoadedSite, SiteContext, np.ndarray]) -> None:
+    """Drawn without irregularity, every plant has its exact mirror image; with the template's
+    planting tolerance σ, twins moved independently, the mirror gap is that of two normal offsets
+    (median σ·√2·√(2 ln 2) ≈ 1.67σ) except where a missing tree left a twin alone."""
+    loaded, ctx, base = site
+    formal = load_styles()["formal"]
+    drawn = _mirror_gaps(loaded, ctx, base, replace(formal, irregularity=Irregularity()))
+    assert np.median(drawn) < 1e-6 and np.mean(drawn < 1e-6) > 0.95
+    planted = _mirror_gaps(loaded, ctx, base, formal)
+    sigma = formal.irregularity.tolerance_m
+    assert sigma > 0 and np.median(planted) < 2.5 * sigma and np.mean(planted < 4.0 * sigma) > 0.8
 
 
 def test_style_descriptors_order_formal_modernist_picturesque(
     site: tuple[LoadedSite, SiteContext, np.ndarray],
 ) -> None:
-    """Over 10 seeds: formal has the lowest orientation entropy and the highest linearity,
+    """Over 10 seeds, as drawn (without the templates' irregularity, which moves every style toward
+    the real parks): formal has the lowest orientation entropy and the highest linearity,
     picturesque the highest entropy."""
     loaded, ctx, base = site
     means = {}
     for name in ("formal", "picturesque", "modernist"):
         values = []
+        drawn = replace(load_styles()[name], irregularity=Irregularity())
         for seed in range(10):
-            truth = propose(ctx, base, load_styles()[name], seed).truth
+            truth = propose(ctx, base, drawn, seed).truth
             values.append(style_descriptors(loaded.site.frame.local_to_lonlat(truth.xy_m(loaded.masks.grid))))
         means[name] = {k: float(np.mean([v[k] for v in values])) for k in values[0]}
     entropy = {n: m["orientation_entropy"] for n, m in means.items()}

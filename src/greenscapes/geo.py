@@ -156,6 +156,15 @@ class Grid:
         uv = np.asarray(uv_px, dtype=float).reshape(-1, 2) + _EDGE_TOLERANCE_PX
         return np.floor(uv[:, 1]).astype(np.int64), np.floor(uv[:, 0]).astype(np.int64)
 
+    def mask_polygon(self, mask: np.ndarray) -> shapely.Geometry:
+        """The true pixels of a (h, w) mask as one (multi)polygon in local metres, the pixel squares
+        merged (rasterio's ``features.shapes`` with T⁻¹)."""
+        from rasterio.features import shapes
+
+        found = shapes(mask.astype(np.uint8), mask=mask, transform=self.pixel_to_world)
+        polys = [shapely.geometry.shape(g) for g, v in found if v]
+        return shapely.union_all(polys) if polys else shapely.Polygon()
+
     def lookup(self, raster: np.ndarray, xy_m: np.ndarray, outside: Any = 0) -> np.ndarray:
         """(n,) the values of ``raster`` (shape :attr:`shape`) at the pixels containing the points
         (:meth:`pixel_index`), ``outside`` for points off the raster or not finite."""

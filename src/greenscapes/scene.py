@@ -86,6 +86,11 @@ class Scene:
         z[:, 2] *= self.scale[:, 1]
         return z
 
+    def crown_radius_m(self) -> np.ndarray:
+        """(n,) plan crown radius [m] of the current sizes: the mean of the semi-axes, (a + b)/2."""
+        z = self.z
+        return 0.5 * (z[:, 0] + z[:, 1])
+
     def crowns(self) -> tuple[np.ndarray, np.ndarray]:
         """(n, 3) crown centres [m] and (n, 3) semi-axes (a, b, h) [m] of the current sizes
         (:func:`~greenscapes.plants.species.crown_ellipsoid`)."""

@@ -46,6 +46,10 @@ class SiteContext:
         (N, 2) (row, col) of the planting pixels, for uniform sampling.
     depth_m
         Distance [m] from each pixel to the nearest non-planting pixel (0 outside).
+    clear_m
+        Distance [m] from each pixel centre to the nearest obstacle of the repair's footprint rule
+        (exclusion, paths, outside the lot; :class:`~greenscapes.layout.repair.RepairField`): the
+        centre distance to the nearest obstacle pixel centre less half a pixel.
     planting_area_ha
         Area of the planting mask [ha].
     standing_xy_m, standing_radius_m
@@ -64,6 +68,7 @@ class SiteContext:
     roads: tuple[tuple[BaseGeometry, float], ...]
     planting_rc: np.ndarray
     depth_m: np.ndarray
+    clear_m: np.ndarray
     planting_area_ha: float
     standing_xy_m: np.ndarray
     standing_radius_m: np.ndarray
@@ -99,6 +104,10 @@ class SiteContext:
         idx = rng.integers(0, len(self.planting_rc), n)
         rc = self.planting_rc[idx] + rng.random((n, 2))
         return self.grid.pixel_to_world_xy(rc[:, ::-1])
+
+    def clear_at(self, xy_m: np.ndarray) -> np.ndarray:
+        """(n,) :attr:`clear_m` at the points' pixels [m] (0 outside the raster)."""
+        return self.grid.lookup(self.clear_m, xy_m, 0.0)
 
     def depth_at(self, xy_m: np.ndarray) -> np.ndarray:
         """(n,) distance [m] to the nearest non-planting pixel at each point (0 outside the raster)."""
@@ -151,6 +160,7 @@ def build_context(
         roads=tuple((r.geometry, r.width_m or 6.0) for r in site.regions_of("road")),
         planting_rc=np.argwhere(masks.planting),
         depth_m=distance_transform_edt(masks.planting) * res,
+        clear_m=distance_transform_edt(~(masks.exclusion | masks.paths | ~masks.lot)) * res - 0.5 * res,
         planting_area_ha=masks.area_m2(masks.planting) / 1e4,
         standing_xy_m=np.zeros((0, 2)) if standing is None else np.asarray(standing[0], float).reshape(-1, 2),
         standing_radius_m=np.zeros(0) if standing is None else np.asarray(standing[1], float).reshape(-1),

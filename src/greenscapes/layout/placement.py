@@ -2,13 +2,17 @@
 
 A candidate i (class, centre, crown radius r_i) is accepted when
 
-- its centre is on the planting mask, at least ``min_editable`` of its crown disc lies on
+- its centre is on the planting mask, its footprint (the repair's φ·r, :data:`FOOTPRINT_FACTOR`)
+  clear of obstacles (:attr:`~greenscapes.layout.context.SiteContext.clear_m`), at least
+  ``min_editable`` of its crown disc lies on
   editable grass reachable from the trunk, and at most ``max_beyond`` on grass beyond a path or
   another non-editable strip (the proposer paints grass only, and a crown in plan is one piece);
 - it keeps clear of every accepted instance j: ‖x_i − x_j‖ ≥ f·(r_i + r_j), where f is the
   candidate's ``touch`` factor for instances of the same class and group (clumps, rows and
-  hedges whose crowns touch: :data:`MIN_TOUCH` ≤ f < 1), and ‖x_i − x_j‖ ≥ r_i + r_j + c otherwise
-  (crowns of different groups do not overlap; c is the layer's extra ``clearance_m``, default 0);
+  hedges whose crowns touch: :data:`MIN_TOUCH` ≤ f < 1), and ‖x_i − x_j‖ ≥ f_b·(r_i + r_j) + c
+  otherwise, f_b the layer's ``between`` factor (default 1: crowns of different groups do not
+  overlap; below 1 for a closed canopy, as in a woodland, down to :data:`MIN_TOUCH`) and c its extra
+  ``clearance_m`` (default 0);
 - and, for layers with ``min_run``, its group (a row) keeps at least that many members.
 - it lies outside every reserved open area (lawns kept free by a style);
 - and it keeps clear of the crowns of the trees kept standing (``ctx.standing_*``), which enter as
@@ -26,14 +30,22 @@ import numpy as np
 
 from greenscapes.layout.context import SiteContext
 from greenscapes.layout.instances import Instances
+from greenscapes.layout.repair import RepairConfig
+from greenscapes.plants.species import PLANT_CLASSES
 
 #: Smallest fraction of a crown disc that must lie on editable grass reachable from its centre.
 MIN_EDITABLE_FRACTION = 0.8
 #: Largest fraction of a crown disc that may lie on grass beyond a non-editable strip.
 MAX_BEYOND_FRACTION = 0.05
-#: Smallest ``touch`` factor: crowns of one group overlap by at most a quarter of their radii
-#: sum, so that a plan still shows each crown (centre distance ≥ 1.5 r for equal crowns).
+#: Smallest ``touch`` factor: painted crowns overlap by at most a quarter of their radii sum, so
+#: that the plan still shows each crown and extraction can split them (centre distance ≥ 1.5 r for
+#: equal crowns; at 0.6, extraction found 37 of 51 large trees of a woodland). The repair allows
+#: closer trees (:data:`~greenscapes.layout.repair.DEFAULT_SPACING_FACTOR`), which the refinement
+#: may grow into.
 MIN_TOUCH = 0.75
+SHRUB = PLANT_CLASSES.index("shrub")
+#: φ of the repair's footprint rule: the placer keeps the footprint φ·r clear of obstacles too.
+FOOTPRINT_FACTOR = RepairConfig().footprint_factor
 
 
 @dataclass
@@ -69,7 +81,7 @@ class Placer:
 
     def site_ok(self, xy_m: np.ndarray, radius_m: np.ndarray) -> np.ndarray:
         """(n,) the site rules for candidates (planting centre, crown on grass, open areas)."""
-        ok = self.ctx.plantable(xy_m)
+        ok = self.ctx.plantable(xy_m) & (self.ctx.clear_at(xy_m) >= FOOTPRINT_FACTOR * radius_m)
         if ok.any():
             reach, beyond = self.ctx.crown_on_grass(xy_m[ok], radius_m[ok])
             ok[ok] = (reach >= self.min_editable) & (beyond <= self.max_beyond)
@@ -78,16 +90,20 @@ class Placer:
         return ok
 
     def clear(
-        self, x: float, y: float, r: float, cls: int, group: int, touch: float, clearance_m: float = 0.0
-    ) -> bool:
-        """Whether a crown at (x, y) keeps the spacing rule against every accepted instance."""
+        self, x: float, y: float, r: float, cls: int, group: int, touch: float, clearance_m: float = 0.0,
+        between: float = 1.0,
+    ) -> bool:  # fmt: skip
+        """Whether a crown at (x, y) keeps the spacing rule against every accepted instance
+        (``between``: the factor f_b of the crowns of other groups, module docstring)."""
         cx, cy = self._cell(x, y)
         reach = 1 + int(clearance_m // (2.0 * self.max_radius_m)) + 1
         for dx in range(-reach, reach + 1):
             for dy in range(-reach, reach + 1):
                 for j in self._cells.get((cx + dx, cy + dy), ()):
                     same = self.cls[j] == cls and self.group[j] == group
-                    need = touch * (r + self.radius[j]) if same else r + self.radius[j] + clearance_m
+                    standing = self.group[j] == -1
+                    f = touch if same else (1.0 if standing else between)
+                    need = f * (r + self.radius[j]) + (0.0 if same else clearance_m)
                     jx, jy = self.xy[j]
                     if (x - jx) ** 2 + (y - jy) ** 2 < need * need:
                         return False
@@ -111,12 +127,19 @@ class Placer:
         mirror: np.ndarray | None = None,
         limit: int | None = None,
         clearance_m: float = 0.0,
+        between: float = 1.0,
+        min_trees: int = 0,
     ) -> int:
         """Try candidates in order; with ``mirror`` (n, 2), each candidate and its mirror image are
-        accepted together or not at all; stop after ``limit`` instances. Returns the number added."""
+        accepted together or not at all; stop after ``limit`` instances. With ``min_trees``, each
+        run of consecutive candidates of one group (a clump) that gets fewer trees than that is
+        taken back whole, and the group's later candidates (its edge shrubs) are skipped. Returns the
+        number added."""
         if len(xy_m) == 0:
             return 0
-        touch = max(touch, MIN_TOUCH)
+        if min_trees:
+            return self._place_groups(xy_m, radius_m, cls, group, touch, clearance_m, between, min_trees)
+        touch, between = max(touch, MIN_TOUCH), max(between, MIN_TOUCH)
         ok = self.site_ok(xy_m, radius_m)
         if mirror is not None:
             ok &= self.site_ok(mirror, radius_m)
@@ -131,13 +154,13 @@ class Placer:
                 int(cls[i]),
                 int(group[i]),
             )
-            if not self.clear(x, y, r, c, g, touch, clearance_m):
+            if not self.clear(x, y, r, c, g, touch, clearance_m, between):
                 continue
             if mirror is not None:
                 mx, my = float(mirror[i, 0]), float(mirror[i, 1])
                 on_axis = (mx - x) ** 2 + (my - y) ** 2 < (0.5 * r) ** 2
                 if not on_axis and (
-                    not self.clear(mx, my, r, c, g, touch, clearance_m)
+                    not self.clear(mx, my, r, c, g, touch, clearance_m, between)
                     or (mx - x) ** 2 + (my - y) ** 2 < (touch * 2 * r) ** 2
                 ):
                     continue
@@ -150,6 +173,44 @@ class Placer:
             self.add(x, y, r, c, g)
             added += 1
         return added
+
+    def _place_groups(
+        self, xy_m: np.ndarray, radius_m: np.ndarray, cls: np.ndarray, group: np.ndarray, touch: float,
+        clearance_m: float, between: float, min_trees: int,
+    ) -> int:  # fmt: skip
+        """:meth:`place` with ``min_trees`` (no mirror, no limit)."""
+        touch, between = max(touch, MIN_TOUCH), max(between, MIN_TOUCH)
+        ok = self.site_ok(xy_m, radius_m)
+        dropped: set[int] = set()
+        added, i, n = 0, 0, len(xy_m)
+        while i < n:
+            g = int(group[i])
+            end = i
+            while end < n and int(group[end]) == g:
+                end += 1
+            if g in dropped:
+                i = end
+                continue
+            first, trees = len(self.cls), 0
+            for k in range(i, end):
+                x, y, r, c = float(xy_m[k, 0]), float(xy_m[k, 1]), float(radius_m[k]), int(cls[k])
+                if ok[k] and self.clear(x, y, r, c, g, touch, clearance_m, between):
+                    self.add(x, y, r, c, g)
+                    trees += c != SHRUB
+            has_trees = bool(np.any(cls[i:end] != SHRUB))
+            if has_trees and trees < min_trees:
+                self._truncate(first)
+                dropped.add(g)
+            else:
+                added += len(self.cls) - first
+            i = end
+        return added
+
+    def _truncate(self, count: int) -> None:
+        """Take back the instances added after the first ``count``."""
+        for j in range(count, len(self.cls)):
+            self._cells[self._cell(*self.xy[j])].remove(j)
+        del self.cls[count:], self.xy[count:], self.radius[count:], self.group[count:]
 
     def prune_groups(self, first_index: int, min_count: int) -> int:
         """Remove the groups added since ``first_index`` that kept fewer than ``min_count``

@@ -45,6 +45,7 @@ class Env:
     sizes_m: Mapping[str, tuple[float, float]]
     rng: np.random.Generator
     next_group: int = 0
+    open_areas: tuple[tuple[float, float, float], ...] = ()  # lawns reserved by earlier layers
 
     def groups(self, n: int) -> np.ndarray:
         """n fresh group ids."""
@@ -295,29 +296,90 @@ def _count(env: Env, p: Params) -> int:
     return max(1, round(float(p["density_per_ha"]) * env.ctx.planting_area_ha))
 
 
+def _by_lawn_edge(env: Env, pts: np.ndarray, spread_m: float) -> np.ndarray:
+    """``pts`` ordered by their distance to the nearest edge of an open lawn reserved by an earlier
+    layer, e = min_o |‖x − x_o‖ − R_o|, plus a uniform U(0, ``spread_m``) so that the order is loose:
+    clumps that frame the lawns are tried first. Unchanged without lawns."""
+    if not env.open_areas or len(pts) == 0:
+        return pts
+    lawns = np.array(env.open_areas)
+    gap = np.abs(np.hypot(pts[:, None, 0] - lawns[:, 0], pts[:, None, 1] - lawns[:, 1]) - lawns[:, 2])
+    score = gap.min(axis=1) + spread_m * env.rng.random(len(pts))
+    return pts[np.argsort(score, kind="stable")]
+
+
+def _grown_clump(
+    env: Env, centre: np.ndarray, radius: np.ndarray, touch: float, on_grass: float, tries: int = 12
+) -> np.ndarray:
+    """(k, 2) centres of a compact clump of crowns of the given radii grown from ``centre``: each next
+    crown touches a random earlier one, at a centre distance of ``touch``·(1 … 1.15)·(r_i + r_j) in a
+    random direction; of ``tries`` such spots the first that is plantable, has at least ``on_grass``
+    of its crown on grass reachable from its trunk and keeps ``touch``·(r_i + r_j) from every other
+    member is taken, so that a clump grows along the lawn it stands on. A crown that finds none is
+    left out (NaN), as is the whole clump when its centre is not such a spot."""
+    pts = np.full((len(radius), 2), np.nan)
+    first = centre[None]
+    if not (env.ctx.plantable(first)[0] and env.ctx.crown_on_grass(first, radius[:1])[0][0] >= on_grass):
+        return pts
+    pts[0] = centre
+    for i in range(1, len(radius)):
+        placed = np.flatnonzero(~np.isnan(pts[:i, 0]))
+        j = placed[env.rng.integers(len(placed), size=tries)]
+        ang = env.rng.random(tries) * 2.0 * np.pi
+        d = touch * (1.0 + 0.15 * env.rng.random(tries)) * (radius[i] + radius[j])
+        spots = pts[j] + d[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+        gap = np.hypot(spots[:, None, 0] - pts[placed, 0], spots[:, None, 1] - pts[placed, 1])
+        ok = np.all(gap >= touch * (radius[placed] + radius[i]) - 1e-9, axis=1) & env.ctx.plantable(spots)
+        if ok.any():
+            ok[ok] = env.ctx.crown_on_grass(spots[ok], np.full(ok.sum(), radius[i]))[0] >= on_grass
+        if ok.any():
+            pts[i] = spots[int(np.argmax(ok))]
+    return pts
+
+
 def clumps(env: Env, p: Params) -> Candidates:
-    """Irregular clumps of odd counts (3, 5, 7 …) with shrubs on their edges."""
+    """Compact clumps of ``sizes`` trees with touching crowns (:func:`_grown_clump`), shrubs on their
+    edges; with ``lawn_edge_m``, the clumps at the edges of the open lawns are tried first
+    (:func:`_by_lawn_edge`)."""
     n = _count(env, p)
+    touch = float(p.get("touch", 0.8))
     centres = env.ctx.sample_planting(env.rng, n * 3)
+    if "lawn_edge_m" in p:
+        centres = _by_lawn_edge(env, centres, float(p["lawn_edge_m"]))
     sizes = env.rng.choice(
         np.array(p.get("sizes", [3, 5, 7])), size=len(centres), p=p.get("size_probabilities")
     )
-    parts = []
+    xy, radius, cls, group = [], [], [], []
+    shrub = PLANT_CLASSES.index("shrub")
     for centre, k in zip(centres, sizes, strict=True):
         g = env.groups(1)[0]
-        cls = env.classes(p, int(k))
-        ang = env.rng.random(k) * 2 * np.pi
-        rad = float(p["clump_radius_m"]) * np.sqrt(env.rng.random(k))
-        pts = centre + np.column_stack([np.cos(ang), np.sin(ang)]) * rad[:, None]
-        parts.append((pts, cls, np.full(k, g)))
+        members = env.classes(p, int(k))
+        members = members[np.argsort(-members, kind="stable")[::-1]]  # large trees first, at the heart
+        r = env.radii(members)
+        pts = _grown_clump(env, centre, r, touch, float(p.get("on_grass", 0.8)))
+        ok = ~np.isnan(pts[:, 0])
+        if not ok.any():
+            continue
+        parts = [(pts[ok], r[ok], members[ok])]
         edge = int(p.get("edge_shrubs", 0))
         if edge:
+            reach = float(np.max(np.hypot(*(pts[ok] - centre).T) + r[ok]))
+            reach += float(p.get("edge_offset_m", 2.0))
             a = env.rng.random(edge) * 2 * np.pi
-            ring = centre + np.column_stack([np.cos(a), np.sin(a)]) * (
-                float(p["clump_radius_m"]) + float(p.get("edge_offset_m", 5.0))
-            )
-            parts.append((ring, np.full(edge, PLANT_CLASSES.index("shrub")), np.full(edge, g)))
-    return _concat(env, parts, float(p.get("touch", 0.8)))
+            shrubs = np.full(edge, shrub)
+            ring = centre + reach * np.column_stack([np.cos(a), np.sin(a)])
+            parts.append((ring, env.radii(shrubs), shrubs))
+        for part_xy, part_r, part_cls in parts:
+            xy.append(part_xy)
+            radius.append(part_r)
+            cls.append(part_cls)
+            group.append(np.full(len(part_cls), g))
+    if not xy:
+        return _concat(env, [], touch)
+    cls_all = np.concatenate(cls).astype(np.int64)
+    order = np.argsort(cls_all == shrub, kind="stable")  # every clump's trees before the edge shrubs
+    return Candidates(np.vstack(xy)[order], np.concatenate(radius)[order], cls_all[order],
+                      np.concatenate(group).astype(np.int64)[order], touch)  # fmt: skip
 
 
 def _along_boundary(env: Env, spacing_m: float, jitter_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -417,21 +479,27 @@ def clustered(env: Env, p: Params) -> Candidates:
 
 
 def road_belt(env: Env, p: Params) -> Candidates:
-    """Dense staggered rows along the parts of the lot edge that face roads (noise belts)."""
+    """Dense staggered rows along the parts of the lot edge within ``max_road_distance_m`` of a road
+    (noise belts); with ``taper``, the deeper rows only where the road is nearer (deepest nearest)."""
     roads = [g for g, _ in env.ctx.roads]
     if not roads:
         return _concat(env, [], 1.0)
     road_union = shapely.union_all(roads)
     spacing = float(p["spacing_m"])
     base, inward = _along_boundary(env, spacing, 0.0)
-    near = shapely.distance(road_union, shapely.points(base)) <= float(p.get("max_road_distance_m", 30.0))
+    road_m = shapely.distance(road_union, shapely.points(base))
+    max_m = float(p.get("max_road_distance_m", 30.0))
     tangent = np.column_stack([inward[:, 1], -inward[:, 0]])
     parts = []
+    rows = len(p["row_classes"])
     for i, row_class in enumerate(p["row_classes"]):
         depth = float(p.get("first_row_m", 3.0)) + i * float(p["row_gap_m"])
         shift = 0.5 * spacing if i % 2 else 0.0  # staggered rows
         pts = base + inward * depth + shift * tangent
-        sel = pts[near]
+        # tapered: row i only where the road is within max·(rows − i)/rows, so the belt is deepest
+        # where the road is nearest
+        reach_m = max_m * (rows - i) / rows if p.get("taper", False) else max_m
+        sel = pts[road_m <= reach_m]
         parts.append(
             (sel, np.full(len(sel), PLANT_CLASSES.index(row_class)), np.full(len(sel), env.groups(1)[0]))
         )

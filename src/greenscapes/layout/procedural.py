@@ -2,7 +2,9 @@
 
 Layers run in template order, each from its own child of the seed's random stream (so adding a
 layer does not reshuffle the others). With ``symmetry = "main_axis"`` only candidates on one side
-of the lot's main axis are kept and each is placed together with its mirror image. Accepted crowns
+of the lot's main axis are kept and each is placed together with its mirror image. The style's
+irregularity (missing plants, planting tolerance, mixed ages) is applied to each layer's candidates
+before placement, from a child of the layer's stream. Accepted crowns
 are painted as filled discs in their canopy colour on editable grass only, large trees first and
 shrubs last; the exact instance list is kept as the truth.
 """
@@ -16,11 +18,14 @@ from scipy.ndimage import label
 
 from greenscapes.layout.context import SiteContext
 from greenscapes.layout.instances import Instances
-from greenscapes.layout.placement import Placer
-from greenscapes.layout.primitives import GENERATORS, Env
-from greenscapes.layout.styles import Style
+from greenscapes.layout.placement import MAX_BEYOND_FRACTION, MIN_EDITABLE_FRACTION, Placer
+from greenscapes.layout.primitives import GENERATORS, Candidates, Env
+from greenscapes.layout.styles import Irregularity, Style
 from greenscapes.plants.species import PLANT_CLASSES
 from greenscapes.site.raster import PALETTE_RGB
+
+#: The range of the crown-radius factor of :class:`~greenscapes.layout.styles.Irregularity`'s ages.
+MIN_AGE_FACTOR, MAX_AGE_FACTOR = 0.6, 1.4
 
 
 @dataclass(frozen=True)
@@ -68,20 +73,38 @@ def _mirror(env: Env, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return keep, env.from_frame(st, env.ctx.axis_rad)
 
 
+def _irregular(
+    cand: Candidates, mirror: np.ndarray | None, irregularity: Irregularity, rng: np.random.Generator
+) -> np.ndarray | None:
+    """Apply a style's :class:`~greenscapes.layout.styles.Irregularity` to a layer's candidates in
+    place (and return the mirror images, moved independently): missing plants dropped, positions
+    moved by the planting tolerance, crowns of mixed ages."""
+    n = len(cand.xy)
+    kept = rng.random(n) >= irregularity.missing
+    ages = np.clip(np.exp(irregularity.age_spread * rng.standard_normal(n)), MIN_AGE_FACTOR, MAX_AGE_FACTOR)
+    moved = irregularity.tolerance_m * rng.standard_normal((n, 2))
+    moved_twin = irregularity.tolerance_m * rng.standard_normal((n, 2))
+    cand.xy, cand.cls, cand.group = (cand.xy + moved)[kept], cand.cls[kept], cand.group[kept]
+    cand.radius = (cand.radius * ages)[kept]
+    if cand.limit is not None:
+        cand.limit = min(cand.limit, int(kept.sum()))
+    return None if mirror is None else (mirror + moved_twin)[kept]
+
+
 def propose(ctx: SiteContext, base_image: np.ndarray, style: Style, seed: int) -> Proposal:
     """Run the style's layers on the site and paint the result onto ``base_image``."""
     streams = np.random.SeedSequence(seed).spawn(len(style.layers))
     max_r = max(hi for _, hi in style.sizes_m.values())
-    placer = Placer(
-        ctx, max_radius_m=max(max_r, *(float(np.max(lyr.params.get("radius_m", 0))) for lyr in style.layers))
-    )
+    max_r = max(max_r, *(float(np.max(lyr.params.get("radius_m", 0))) for lyr in style.layers))
+    placer = Placer(ctx, max_radius_m=max_r * (MAX_AGE_FACTOR if style.irregularity.age_spread else 1.0))
     counts: list[tuple[str, int]] = []
     for layer, stream in zip(style.layers, streams, strict=True):
         params = style.layer_params(layer)
         sizes = style.sizes_m
         if "radius_m" in params:
             sizes = {c: tuple(params["radius_m"]) for c in PLANT_CLASSES}
-        env = Env(ctx, sizes, np.random.default_rng(stream), next_group=1_000_000 * (len(counts) + 1))
+        env = Env(ctx, sizes, np.random.default_rng(stream), next_group=1_000_000 * (len(counts) + 1),
+                  open_areas=tuple(placer.open_areas))  # fmt: skip
         cand = GENERATORS[layer.kind](env, params)
         for disc in cand.reserve:
             placer.reserve_open(*disc)
@@ -95,11 +118,15 @@ def propose(ctx: SiteContext, base_image: np.ndarray, style: Style, seed: int) -
                 cand.group[keep],
             )
             mirror = mirror_all[keep]
+        if not params.get("regular", False) and len(cand.xy):
+            mirror = _irregular(cand, mirror, style.irregularity, np.random.default_rng(stream.spawn(1)[0]))
         first = len(placer.cls)
         clearance = float(params.get("clearance_m", 0.0))
-        added = placer.place(
-            cand.xy, cand.radius, cand.cls, cand.group, cand.touch, mirror, cand.limit, clearance
-        )
+        between = float(params.get("between", 1.0))
+        placer.min_editable = float(params.get("on_grass", MIN_EDITABLE_FRACTION))
+        placer.max_beyond = float(params.get("beyond", MAX_BEYOND_FRACTION))
+        added = placer.place(cand.xy, cand.radius, cand.cls, cand.group, cand.touch, mirror, cand.limit,
+                             clearance, between, int(params.get("min_trees", 0)))  # fmt: skip
         if "min_run" in params:
             added -= placer.prune_groups(first, int(params["min_run"]))
         counts.append((layer.kind, added))

@@ -58,14 +58,15 @@ from greenscapes.site.raster import Masks
 REASONS: tuple[str, ...] = ("outside raster", "centre not plantable", "footprint on obstacle", "spacing")
 OUTSIDE, NOT_PLANTABLE, FOOTPRINT, SPACING = REASONS
 
-#: Centre-distance factor s per class pair. Tree–tree 0.75: crowns may overlap by a quarter of the
-#: summed radii (urban rows and clumps); shrub–shrub 0.75 likewise (massed shrubs); tree–shrub
-#: 0.5: a shrub may stand under the outer half of a crown.
+#: Centre-distance factor s per class pair. Tree–tree 0.6: crowns may overlap by 40 % of the summed
+#: radii, as in the clumps of a landscape park (trees planted 4–6 m apart that grow into one crown
+#: mass) and in pleached rows; shrub–shrub 0.75 (massed shrubs); tree–shrub 0.5: a shrub may stand
+#: under the outer half of a crown.
 DEFAULT_SPACING_FACTOR: Mapping[tuple[str, str], float] = MappingProxyType(
     {
-        ("large_tree", "large_tree"): 0.75,
-        ("large_tree", "small_tree"): 0.75,
-        ("small_tree", "small_tree"): 0.75,
+        ("large_tree", "large_tree"): 0.6,
+        ("large_tree", "small_tree"): 0.6,
+        ("small_tree", "small_tree"): 0.6,
         ("large_tree", "shrub"): 0.5,
         ("small_tree", "shrub"): 0.5,
         ("shrub", "shrub"): 0.75,

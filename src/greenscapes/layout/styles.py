@@ -2,7 +2,9 @@
 
 Each ``templates/<name>.toml`` holds a style: its title and one-line summary, the VLM prompt, the
 words that name it (``synonyms``, whole phrases) and weighted ``keywords`` (word prefixes), crown
-sizes per class, an optional symmetry, and the ordered planting ``layers`` (each a generator
+sizes per class, an optional symmetry, the planting's ``[irregularity]`` (:class:`Irregularity`), the
+ranges of the layout descriptors it ``[aims]`` for (:func:`greenscapes.sim.style_metrics.layout_descriptors`,
+checked by the tests on every shared site), and the ordered planting ``layers`` (each a generator
 ``kind`` from :mod:`greenscapes.layout.primitives` with its numbers and a rationale).
 ``templates/annotation.toml`` holds the instructions a VLM gets for returning boxes.
 
@@ -17,6 +19,7 @@ a spacing replaces the ``spacing_m`` of every tree layer; a class mix replaces e
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import tomllib
 from collections.abc import Mapping
@@ -72,6 +75,33 @@ class Layer:
 
 
 @dataclass(frozen=True)
+class Irregularity:
+    """How far a planting departs from its drawing, as real plantings do (a style's
+    ``[irregularity]``; a layer with ``regular = true``, a clipped hedge say, keeps its drawing).
+
+    Attributes
+    ----------
+    tolerance_m
+        σ of the planting position error [m]: each plant moves by a normal (σ, σ) offset, a mirrored
+        partner independently of its twin.
+    missing
+        Fraction of the planted positions left empty (losses not replaced), in [0, 1): each
+        candidate (a mirrored pair together) is dropped with this probability.
+    age_spread
+        σ of ln(crown radius): plants of mixed ages, each crown radius multiplied by exp(σ·N(0, 1)),
+        clipped to ×[0.6, 1.4] (:data:`~greenscapes.layout.procedural.MAX_AGE_FACTOR`).
+    """
+
+    tolerance_m: float = 0.0
+    missing: float = 0.0
+    age_spread: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (self.tolerance_m >= 0 and 0 <= self.missing < 1 and self.age_spread >= 0):
+            raise ValueError(f"irregularity out of range: {self}")
+
+
+@dataclass(frozen=True)
 class Style:
     """A resolved style template (see the module docstring)."""
 
@@ -84,6 +114,8 @@ class Style:
     sizes_m: Mapping[str, tuple[float, float]]
     layers: tuple[Layer, ...]
     symmetry: str | None = None
+    irregularity: Irregularity = Irregularity()
+    aims: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     density_factor: float = 1.0
     spacing_m: float | None = None
     mix: Mapping[str, float] | None = None
@@ -108,6 +140,8 @@ class Style:
             "title": self.title,
             "summary": self.summary,
             "symmetry": self.symmetry,
+            "irregularity": dataclasses.asdict(self.irregularity),
+            "aims": {k: list(v) for k, v in self.aims.items()},
             "overrides": dict(self.overrides),
             "prompt": self.prompt,
         }
@@ -131,8 +165,12 @@ def _style(path: Path) -> Style:
             sizes_m=sizes,
             layers=layers,
             symmetry=data.get("symmetry"),
+            irregularity=Irregularity(
+                **{k: float(v) for k, v in data.get("irregularity", {}).items() if k != "rationale"}
+            ),
+            aims={k: (float(v[0]), float(v[1])) for k, v in data.get("aims", {}).items() if k != "rationale"},
         )
-    except (OSError, KeyError, TypeError, tomllib.TOMLDecodeError) as exc:
+    except (OSError, KeyError, TypeError, ValueError, IndexError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError(f"{path}: invalid style template ({exc})") from None
 
 

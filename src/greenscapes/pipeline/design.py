@@ -180,7 +180,7 @@ def run_design(
     refined = encoding.scene(search.best.decoded)
     design = ~refined.existing
     kept = refined.existing
-    radius = 0.5 * (refined.z[:, 0] + refined.z[:, 1])
+    radius = refined.crown_radius_m()
     bad = violations(refined.xy_m[design], radius[design], refined.cls[design], field_,
                      standing=Standing(refined.xy_m[kept], radius[kept], refined.cls[kept]))  # fmt: skip
     if (bad != "").any():  # the bounds guarantee feasibility; this is a bug, not an input error

@@ -198,7 +198,7 @@ def _build(
     from greenscapes.pipeline.scenes import repaired_scene
     from greenscapes.plants.species import load_library
     from greenscapes.scene import StaticScene
-    from greenscapes.sim.style_metrics import style_descriptors
+    from greenscapes.sim.style_metrics import layout_descriptors, style_descriptors
 
     site, masks = loaded.site, loaded.masks
     instances, source = proposed.instances, proposed.source
@@ -225,6 +225,14 @@ def _build(
         "counts": instances.counts(),
         "existing_trees": _existing_record(loaded),
         "style_descriptors": style_descriptors(lonlat),
+        "layout_descriptors": layout_descriptors(
+            scene.xy_m,
+            scene.crown_radius_m(),
+            scene.cls,
+            loaded.context().lot,
+            masks.grid.mask_polygon(masks.planting),
+            lonlat,
+        ),
         "viewpoints": len(viewpoints.xy_m),
         "viewpoints_from": "path network" if proposed.viewpoints is None else "vlm",
         "scene_instances": len(scene),
