@@ -61,6 +61,7 @@ def main() -> None:
     for site, (path, lot) in SITES.items():
         loaded = load_site(path, lot, SiteConfig(existing_trees="remove"))
         lot_m, frame = loaded.context().lot, loaded.site.frame
+        planting = loaded.masks.grid.mask_polygon(loaded.masks.planting)
         kept = load_site(path, lot, SiteConfig()).existing
         if len(kept) >= 10:
             real[site] = layout_descriptors(kept.xy_m, kept.radius_m, kept.cls, lot_m, None,
@@ -68,7 +69,7 @@ def main() -> None:
         for style in styles:
             for seed in range(args.seeds):
                 scene = style_scene(loaded, style, seed, repaired=True)
-                d = layout_descriptors(scene.xy_m, scene.crown_radius_m(), scene.cls, lot_m, None,
+                d = layout_descriptors(scene.xy_m, scene.crown_radius_m(), scene.cls, lot_m, planting,
                                        frame.local_to_lonlat(scene.xy_m))  # fmt: skip
                 aims = load_styles()[style].aims
                 misses = [k for k, (lo, hi) in aims.items() if d.get(k) is None or not lo <= d[k] <= hi]
