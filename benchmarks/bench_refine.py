@@ -43,7 +43,7 @@ DOMINANT = {
     "least-shade": ("path_shade", -1),
     "shade-paths": ("path_shade", 1),
     "quiet": ("acoustic_db_mean", 1),
-    "most-biomass": ("biomass_kg", 1),
+    "most-biomass": ("biomass_t_per_ha", 1),
 }
 #: Absolute moves that count as enough when 10 % of the prior's value is more (the issue's bar).
 ABSOLUTE = {"acoustic_db_mean": 1.0, "svf": 0.02}

@@ -184,3 +184,10 @@ def test_an_anchored_evaluator_agrees_with_a_plain_one(scene: Scene) -> None:
     assert anchored.evaluate(other).values == got
     anchored.values(scene)
     assert anchored.values(other) == got
+
+
+def test_biomass_per_hectare_of_the_lot(evaluator: Evaluator, scene: Scene) -> None:
+    """biomass_t_per_ha = Σ biomass [kg] / 1000 / (lot area [m²] / 10⁴)."""
+    values = evaluator.values(scene)
+    lot_ha = scene.static.site.lot_area_m2 / 1e4
+    assert values["biomass_t_per_ha"] == pytest.approx(values["biomass_kg"] / 1000.0 / lot_ha, rel=1e-12)

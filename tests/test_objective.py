@@ -35,8 +35,8 @@ weight = 0.0
 rationale = "r"
 [terms.biomass]
 mode = "target"
-target = 10000.0
-scale = 5000.0
+target = 10.0
+scale = 5.0
 weight = 1.0
 rationale = "r"
 [regularizer]
@@ -54,7 +54,7 @@ def test_cost_by_hand(tmp_path: Path) -> None:
     path.write_text(_doc(), encoding="utf-8")
     objective = load_objective(path)
     metrics = {"svf": 0.85, "skyline_flatness": 0.4, "path_shade": 0.3, "acoustic_db_mean": 2.0,
-               "biomass_kg": 20000.0}  # fmt: skip
+               "biomass_t_per_ha": 20.0}  # fmt: skip
     terms = objective.term_values(metrics)
     assert terms["svf"] == pytest.approx(1.0)  # ((0.85 - 0.75)/0.1)²
     assert terms["skyline"] == pytest.approx(-0.8)  # raise: −0.4/0.5

@@ -115,7 +115,7 @@ def _toy_evaluate(enc: Encoding, nan_every: int = 0):
             lib = enc.prior.static.library
             r = d.scale[:, 0] * 0.5 * (lib.mu[d.species, 0] + lib.mu[d.species, 1])
             value = float(np.mean(r / enc.radius0_m))
-            out.append({"biomass_kg": np.nan if nan_every and calls["n"] % nan_every == 0 else value})
+            out.append({"biomass_t_per_ha": np.nan if nan_every and calls["n"] % nan_every == 0 else value})
         return out
 
     return evaluate
@@ -130,7 +130,7 @@ def test_cmaes_moves_toward_the_target_deterministically_and_never_sees_nan(demo
     try:
         runs = []
         for _ in range(2):
-            search = start(enc, objective, {"biomass_kg": 1.0}, config)
+            search = start(enc, objective, {"biomass_t_per_ha": 1.0}, config)
             assert search.es.popsize == max(4, int(4 + 3 * np.log(enc.dimension)))
             rows = [step(search, enc, objective, _toy_evaluate(enc, nan_every=7), config) for _ in range(12)]
             runs.append((search, rows))
@@ -141,7 +141,7 @@ def test_cmaes_moves_toward_the_target_deterministically_and_never_sees_nan(demo
     assert np.array_equal(a.best.theta, b.best.theta) and [r["best_cost"] for r in rows_a] == [
         r["best_cost"] for r in rows_b
     ]
-    prior_cost = objective.cost({"biomass_kg": 1.0})
+    prior_cost = objective.cost({"biomass_t_per_ha": 1.0})
     assert rows_a[-1]["best_cost"] < 0.5 * prior_cost  # (1.0 − 1.3)²/0.01 = 9 at the prior
     costs = [r["best_cost"] for r in rows_a]
     assert all(x >= y for x, y in itertools.pairwise(costs))  # best so far never worsens

@@ -352,6 +352,7 @@ def _print_metrics(metrics: dict[str, Any]) -> None:
     receivers = " ".join(num(r["attenuation_db"], ".1f") for r in metrics["receivers"])
     scene.add_row("receivers, dB", receivers or "—")
     scene.add_row("biomass, kg", num(metrics.get("biomass_kg"), ",.0f"))
+    scene.add_row("biomass per hectare of lot, t/ha", num(metrics.get("biomass_t_per_ha"), ".1f"))
     console.print(scene)
 
 

@@ -14,7 +14,8 @@ for one scene:
   ΔL [dB] (the objective's term: every receiver counts alike), and ``acoustic_db``, the attenuation
   of the energy mean, −10·log10(Σ_r Ē_with(r) / Σ_r Ē_free(r)) [dB] (dominated by the receivers
   nearest the source);
-- biomass per instance and in total (:mod:`~greenscapes.sim.biomass`).
+- biomass per instance and in total (:mod:`~greenscapes.sim.biomass`), and per hectare of the lot
+  (``biomass_t_per_ha``, the objective's term: a target per area carries from one lot to another).
 
 Absent metrics. Every headline value is a finite float or ``None`` (absent), never NaN, so that
 ``metrics.json`` stays strict JSON: the view terms are absent without viewpoints, the path shade
@@ -76,6 +77,7 @@ METRIC_KEYS: tuple[str, ...] = (
     "acoustic_db",
     "acoustic_db_mean",
     "biomass_kg",
+    "biomass_t_per_ha",
 )
 #: The view terms (means over the viewpoints; absent without viewpoints).
 VIEW_KEYS: tuple[str, ...] = ("svf", "skyline_flatness", "skyline_periodicity", "skyline_fit")
@@ -186,6 +188,7 @@ class Evaluator:
         self.shade_model = ShadeModel(site, masks, self.sun, config.shade)
         self.acoustic_model = AcousticModel(site, masks, config.acoustic, source=config.source_m)
         self._target = None if config.skyline_target is None else np.asarray(config.skyline_target, float)
+        self._lot_ha = site.lot_area_m2 / 1e4
 
     @cached_property
     def fingerprint(self) -> str:
@@ -380,6 +383,7 @@ class Evaluator:
             "acoustic_db": _finite(energy_db) if heard else None,
             "acoustic_db_mean": _finite(mean_attenuation_db(attenuation)) if heard else None,
             "biomass_kg": _finite(biomass.sum()),
+            "biomass_t_per_ha": _finite(biomass.sum() / 1000.0 / self._lot_ha),
         }
         return values
 

@@ -40,7 +40,7 @@ TERM_METRIC: Mapping[str, str] = {
     "svf": "svf",
     "path_shade": "path_shade",
     "acoustic": "acoustic_db_mean",
-    "biomass": "biomass_kg",
+    "biomass": "biomass_t_per_ha",
 }
 SKYLINE_METRICS: Mapping[str, str] = {
     "flatness": "skyline_flatness",
