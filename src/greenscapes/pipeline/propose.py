@@ -229,7 +229,7 @@ def _build(
             scene.xy_m,
             scene.crown_radius_m(),
             scene.cls,
-            loaded.context().lot,
+            site.lot,
             masks.grid.mask_polygon(masks.planting),
             lonlat,
         ),
