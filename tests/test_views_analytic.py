@@ -116,7 +116,7 @@ def test_open_rays_give_the_full_casts_transmittance_bit_for_bit() -> None:
     xy = np.array([0.0, 0.0])
     rays = open_rays(alone, xy, 1.6, 64)
     assert 0 < (~rays.open).sum() < len(rays.open)
-    disc, eye = view_terms(full, xy, 1.6, 90.0, 64, (64, 16), vegetation=(plants, rays))
+    disc, eye = view_terms(full, plants, rays, xy, 1.6, 90.0, 64, (64, 16))
     image = render_viewpoint(full, xy, 1.6, 90.0, 64, (64, 16))
     valid = fisheye_rays(64)[1].reshape(64, 64)
     assert np.array_equal(disc, image["fisheye_transmittance"][valid])

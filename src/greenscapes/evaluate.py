@@ -257,8 +257,8 @@ class Evaluator:
         vp = self.static.viewpoints
         per_view = []
         for xy, az, rays in zip(vp.xy_m, vp.azimuth_deg, self._open_rays, strict=True):
-            disc, eye_cls = view_terms(geom, xy, vp.eye_height_m, float(az), v.fisheye_px, v.eye_px,
-                                       v.projection, v.hfov_deg, (plants, rays))  # fmt: skip
+            disc, eye_cls = view_terms(geom, plants, rays, xy, vp.eye_height_m, float(az), v.fisheye_px,
+                                       v.eye_px, v.projection, v.hfov_deg)  # fmt: skip
             svf = disc_sky_view_factor(disc, v.fisheye_px, v.projection)
             per_view.append(self._view_metrics(svf, eye_cls))
         shade = self.shade_model.values(scene) if self.shade_model.has_paths else (math.nan, math.nan)

@@ -86,8 +86,6 @@ def _irregular(
     moved_twin = irregularity.tolerance_m * rng.standard_normal((n, 2))
     cand.xy, cand.cls, cand.group = (cand.xy + moved)[kept], cand.cls[kept], cand.group[kept]
     cand.radius = (cand.radius * ages)[kept]
-    if cand.limit is not None:
-        cand.limit = min(cand.limit, int(kept.sum()))
     return None if mirror is None else (mirror + moved_twin)[kept]
 
 

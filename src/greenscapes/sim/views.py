@@ -188,6 +188,8 @@ def open_rays(
 
 def view_terms(
     geom: RayGeometry,
+    plants: RayGeometry,
+    rays: OpenRays,
     xy_m: np.ndarray,
     eye_height_m: float,
     azimuth_deg: float,
@@ -195,26 +197,21 @@ def view_terms(
     eye_px: tuple[int, int] = (512, 128),
     projection: str = "orthographic",
     hfov_deg: float = 90.0,
-    vegetation: tuple[RayGeometry, OpenRays] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Only what the view metrics read: the (k,) ``fisheye_transmittance`` of the valid pixels
     (:func:`fisheye_rays`, row-major) and the (h, w) ``eye_cls`` of :func:`render_viewpoint` (the same
     values), without the instance and distance buffers.
 
-    ``vegetation``: the scene's crowns and trunks alone on ``geom``'s grid
-    (:meth:`RayGeometry.from_scene` with ``grid_of``) and this viewpoint's :func:`open_rays`. The
-    fisheye then casts only the rays that miss every building, against the vegetation (no wall
-    tests): T = 0 on the others, and on these the same crowns are crossed in the same order, so the
-    transmittance is the same, bit for bit.
+    ``geom`` is the whole scene (for the eye-level view), ``plants`` its crowns and trunks alone on
+    ``geom``'s grid (:meth:`RayGeometry.from_scene` with ``grid_of``) and ``rays`` this viewpoint's
+    :func:`open_rays`. The fisheye casts only the rays that miss every building, against the plants
+    (no wall tests): T = 0 on the others, and on these the same crowns are crossed in the same
+    order, so the transmittance is the full cast's, bit for bit.
     """
     origin = np.array([float(xy_m[0]), float(xy_m[1]), float(eye_height_m)])
-    if vegetation is None:
-        trans = _fisheye_cast(geom, origin, fisheye_px, projection)[2]
-    else:
-        plants, rays = vegetation
-        trans = np.zeros(len(rays.open), dtype=np.float32)
-        trans[rays.open] = cast_rays(plants, origin, rays.directions, reach=reach_table(plants, origin),
-                                     sectors=rays.sectors)[2]  # fmt: skip
+    trans = np.zeros(len(rays.open), dtype=np.float32)
+    trans[rays.open] = cast_rays(plants, origin, rays.directions, reach=reach_table(plants, origin),
+                                 sectors=rays.sectors)[2]  # fmt: skip
     w, h = eye_px
     eye, slopes = _eye_columns(w, h, float(hfov_deg), float(azimuth_deg))
     return trans, cast_columns(geom, origin, eye, slopes)[0]
