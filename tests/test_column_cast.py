@@ -17,8 +17,9 @@ from greenscapes.sim.raycast import (
     cast_rays,
     cast_rays_reference,
 )
+from greenscapes.sim.splat import splat_eye_classes
 from greenscapes.sim.views import eye_level_rays
-from tests.test_raycast import EMPTY, _random_geometry, _unit
+from tests.test_raycast import EMPTY, _random_geometry, _random_parts, _unit
 
 
 def _column_of_slopes(hx: float, hy: float, slopes: np.ndarray) -> np.ndarray:
@@ -55,6 +56,34 @@ def test_columns_equal_reference(seed: int) -> None:
         dirs = eye_level_rays(48, 20, float(rng.choice([60.0, 90.0, 120.0])), azimuth).reshape(20, 48, 3)
         seen |= set(_assert_equals_reference(geom, origin, dirs).ravel().tolist())
     assert {SKY, VEGETATION, BUILDING, GROUND} <= seen
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_splatted_eye_classes_equal_the_column_cast(seed: int) -> None:
+    """The plants splatted over the site's own first hits (buildings and ground, cast once without
+    plants) give the classes of the column cast of the whole scene, pixel for pixel: eyes low, at eye
+    height, high, inside a crown and outside the grid; fields of view 60–120°."""
+    rng = np.random.default_rng(400 + seed)
+    parts = _random_parts(rng, 25)
+    geom = RayGeometry.from_arrays(*parts)
+    empty = np.zeros((0, 3))
+    site = RayGeometry.from_arrays(empty, empty, np.zeros(0), np.zeros(0), np.zeros(0), *parts[5:])
+    origins = [np.array([*rng.uniform(-15, 15, 2), height]) for height in (0.3, 1.6, 6.0)] + [
+        geom.crown_centre_m[rng.integers(0, 25)] + rng.uniform(-0.3, 0.3, 3),
+        np.array([-70.0, 3.0, 2.0]),
+    ]
+    changed = 0
+    for origin in origins:
+        azimuth = 90.0 if origin[0] < -60 else float(rng.uniform(0, 360))
+        dirs = eye_level_rays(64, 24, float(rng.choice([60.0, 90.0, 120.0])), azimuth).reshape(24, 64, 3)
+        slopes = column_slopes(dirs)
+        static_cls, _, static_dist = cast_columns(site, origin, dirs, slopes)
+        got = splat_eye_classes(geom, origin, dirs, slopes, static_cls, static_dist)
+        np.testing.assert_array_equal(got, cast_columns(geom, origin, dirs, slopes)[0])
+        changed += int((got != static_cls).sum())
+    assert changed > 100
+    with pytest.raises(ValueError, match="static buffers"):
+        splat_eye_classes(geom, origins[0], dirs, slopes, static_cls[:-1], static_dist)
 
 
 @pytest.mark.parametrize(("hx", "hy"), [(1.0, 0.0), (0.0, -1.0), (0.6, 0.8)])

@@ -18,6 +18,7 @@ from greenscapes.sim.raycast import (
     ray_sectors,
     reach_table,
 )
+from greenscapes.sim.splat import splat_fisheye
 from greenscapes.sim.views import eye_level_rays, fisheye_rays, fisheye_theta, render_all, render_viewpoint
 from greenscapes.viewpoint import Viewpoints
 
@@ -28,7 +29,8 @@ def _square(x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
     return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
 
 
-def _random_geometry(rng: np.random.Generator, n: int) -> RayGeometry:
+def _random_parts(rng: np.random.Generator, n: int) -> tuple:
+    """The arguments of RayGeometry.from_arrays for n random crowns and trunks and three buildings."""
     centre_xy = rng.uniform(-20, 20, (n, 2))
     axes = np.column_stack([rng.uniform(1, 5, n), rng.uniform(1, 5, n), rng.uniform(1, 4, n)])
     base = rng.uniform(0, 4, n)
@@ -42,7 +44,11 @@ def _random_geometry(rng: np.random.Generator, n: int) -> RayGeometry:
         inner = _square(x + w / 3, y + h / 3, x + w / 2, y + h / 2)[::-1]
         rings.append([outer, inner] if rng.random() < 0.5 else [outer])
         heights.append(float(rng.uniform(3, 15)))
-    return RayGeometry.from_arrays(centre, axes, rng.uniform(0.05, 0.6, n), trunk_r, base, rings, heights)
+    return centre, axes, rng.uniform(0.05, 0.6, n), trunk_r, base, rings, heights
+
+
+def _random_geometry(rng: np.random.Generator, n: int) -> RayGeometry:
+    return RayGeometry.from_arrays(*_random_parts(rng, n))
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -110,6 +116,36 @@ def test_reach_table_and_first_hit_keep_the_reference_result(seed: int) -> None:
         else:
             np.testing.assert_allclose(fast[2], ref[2], atol=1e-6, rtol=0)
     assert (ref[0] == VEGETATION).any() and (ref[0] == SKY).any()
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("projection", ["orthographic", "equisolid"])
+def test_splatted_fisheye_transmittance_equals_the_reference(seed: int, projection: str) -> None:
+    """Splatting crowns and trunks on a fisheye gives the reference cast's transmittance on every
+    pixel the buildings leave open, 0 on the closed ones, from eyes in the open, under crowns, inside
+    a crown and beside trunks, for both lens projections."""
+    rng = np.random.default_rng(200 + seed)
+    parts = _random_parts(rng, 25)
+    geom = RayGeometry.from_arrays(*parts)
+    empty = np.zeros((0, 3))
+    alone = RayGeometry.from_arrays(empty, empty, np.zeros(0), np.zeros(0), np.zeros(0), *parts[5:])
+    n = 48
+    dirs, valid, _ = fisheye_rays(n, projection)
+    eyes = [np.array([*rng.uniform(-15, 15, 2), rng.choice([0.3, 1.6, 6.0])]),
+            geom.crown_centre_m[rng.integers(25)] + rng.uniform(-0.2, 0.2, 3),
+            np.array([*(geom.crown_centre_m[0, :2] + 2.0 * geom.trunk_radius_m[0] + 0.05), 0.5])]  # fmt: skip
+    for eye in eyes:
+        ref = cast_rays_reference(geom, eye, dirs[valid])[2]
+        open_px = np.zeros(n * n, dtype=bool)
+        open_px[valid] = cast_rays(alone, eye, dirs[valid])[0] != BUILDING
+        got = splat_fisheye(geom, eye, dirs, open_px, n, projection == "equisolid")
+        np.testing.assert_allclose(got[valid], ref, rtol=1e-6, atol=0)
+        assert not got[~valid].any()
+        assert ((ref > 0.0) & (ref < 1.0)).any()
+    if geom.trunk_radius_m[0] > 0.0:  # the last eye stands beside trunk 0: open pixels it blocks
+        assert (open_px[valid] & (ref == 0.0)).any()
+    with pytest.raises(ValueError, match="48 px fisheye"):
+        splat_fisheye(geom, eyes[0], dirs[:-1], open_px, n)
 
 
 def test_reach_table_needs_sectors() -> None:

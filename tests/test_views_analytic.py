@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from greenscapes.sim.raycast import RayGeometry
+from greenscapes.sim.raycast import BUILDING, RayGeometry, cast_rays
 from greenscapes.sim.sky import canyon_svf, disc_sky_view_factor, sky_view_factor
 from greenscapes.sim.skyline import flatness, periodicity, skyline_profile
-from greenscapes.sim.views import fisheye_rays, open_rays, render_viewpoint, view_terms
+from greenscapes.sim.views import fisheye_rays, render_viewpoint, site_view, view_terms
 
 
 def _box(x0: float, y0: float, x1: float, y1: float) -> list[np.ndarray]:
@@ -102,28 +102,28 @@ def test_skyline_of_equal_crowns_at_equal_spacing_is_periodic(spacing_m: float) 
     assert wavelength_px == pytest.approx(f * spacing_m / distance, rel=0.05)
 
 
-def test_open_rays_give_the_full_casts_transmittance_bit_for_bit() -> None:
-    """A building across part of the sky and crowns in front of it and in the open: casting only the
-    rays that miss the building, against the crowns alone on the full geometry's grid, gives the
-    transmittance of the full cast at every valid pixel, bit for bit; the blocked rays read 0."""
+def test_splatting_on_the_site_view_gives_the_full_casts_views() -> None:
+    """A building across part of the sky, crowns in front of it and in the open: splatting the crowns
+    on what the building alone does to the views gives the transmittance of the full ray cast (to
+    float32 rounding: the products run in another order) and, bit for bit, that of render_viewpoint
+    and its eye-level classes; the blocked pixels read 0."""
     crowns = [(8.0, 0.0, 6.0, 3.0, 3.0, 3.0, 0.3), (-6.0, 5.0, 7.0, 4.0, 3.0, 4.0, 0.5),
               (20.0, 2.0, 5.0, 2.0, 2.0, 3.0, 0.2)]  # fmt: skip
     building = [(_box(15.0, -20.0, 30.0, 20.0), 18.0)]
     full = _geometry(crowns, building)
     alone = _geometry([], building)
-    plants = RayGeometry.from_arrays(full.crown_centre_m, full.crown_axes_m, full.crown_tau, np.zeros(3),
-                                     np.zeros(3), [], [], grid_of=full)  # fmt: skip
     xy = np.array([0.0, 0.0])
-    rays = open_rays(alone, xy, 1.6, 64)
-    assert 0 < (~rays.open).sum() < len(rays.open)
-    disc, eye = view_terms(full, plants, rays, xy, 1.6, 90.0, 64, (64, 16))
+    site = site_view(alone, xy, 1.6, 90.0, 64, (64, 16))
+    dirs, valid = fisheye_rays(64)[:2]
+    assert 0 < (valid & ~site.open_px).sum() < valid.sum() and not site.open_px[~valid].any()
+    disc, eye = view_terms(_geometry(crowns), site, xy, 1.6, 90.0, 64, (64, 16))
     image = render_viewpoint(full, xy, 1.6, 90.0, 64, (64, 16))
-    valid = fisheye_rays(64)[1].reshape(64, 64)
-    assert np.array_equal(disc, image["fisheye_transmittance"][valid])
-    assert np.all(disc[~rays.open] == 0.0) and np.array_equal(eye, image["eye_cls"])
+    assert np.array_equal(disc, image["fisheye_transmittance"][valid.reshape(64, 64)])
+    assert np.all(disc[~site.open_px[valid]] == 0.0) and np.array_equal(eye, image["eye_cls"])
+    assert (eye != site.eye_cls).any() and (site.eye_cls == BUILDING).any()
+    cast = cast_rays(full, np.array([0.0, 0.0, 1.6]), dirs[valid])[2]
+    np.testing.assert_allclose(disc, cast, rtol=1e-6, atol=0)
+    assert ((disc < 1.0) & (disc > 0.0)).sum() > 100
     assert disc_sky_view_factor(disc, 64) == sky_view_factor(image["fisheye_transmittance"])
-    with pytest.raises(ValueError, match="beyond the other geometry's grid"):
-        RayGeometry.from_arrays(np.array([[500.0, 0.0, 5.0]]), np.ones((1, 3)), np.ones(1), np.zeros(1),
-                                np.zeros(1), [], [], grid_of=full)  # fmt: skip
     with pytest.raises(ValueError, match="pixels in its disc"):
         disc_sky_view_factor(disc[:-1], 64)

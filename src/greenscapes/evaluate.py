@@ -61,7 +61,7 @@ from greenscapes.sim.shade import ShadeConfig, ShadeModel, ShadeResult
 from greenscapes.sim.sky import disc_sky_view_factor, sky_view_factor
 from greenscapes.sim.skyline import skyline_metrics
 from greenscapes.sim.sun import SunConfig, site_sun_path
-from greenscapes.sim.views import OpenRays, open_rays, render_viewpoint, view_terms
+from greenscapes.sim.views import SiteView, render_viewpoint, site_view, view_terms
 
 if TYPE_CHECKING:
     from greenscapes.config import SiteConfig
@@ -200,13 +200,15 @@ class Evaluator:
         return site_fingerprint(self.static, self.config, self.site_config)
 
     @cached_property
-    def _open_rays(self) -> list[OpenRays]:
-        """Per viewpoint, the fisheye rays that hit no building (:func:`open_rays`)."""
+    def _site_views(self) -> list[SiteView]:
+        """Per viewpoint, what the site's buildings and ground do to its views (:func:`site_view`)."""
         rings, heights = self.buildings
         empty = np.zeros((0, 3))
         alone = RayGeometry.from_arrays(empty, empty, np.zeros(0), np.zeros(0), np.zeros(0), rings, heights)
         v, vp = self.config.views, self.static.viewpoints
-        return [open_rays(alone, xy, vp.eye_height_m, v.fisheye_px, v.projection) for xy in vp.xy_m]
+        camera = (v.fisheye_px, v.eye_px, v.projection, v.hfov_deg)
+        return [site_view(alone, xy, vp.eye_height_m, float(az), *camera)
+                for xy, az in zip(vp.xy_m, vp.azimuth_deg, strict=True)]  # fmt: skip
 
     def anchor(self, scene: Scene) -> None:
         """Start every later acoustic solve from this scene's solution
@@ -248,16 +250,16 @@ class Evaluator:
     def values(self, scene: Scene) -> dict[str, float | None]:
         """The headline values of :meth:`evaluate` (:data:`METRIC_KEYS`, bit for bit), without what only
         feeds pictures: no instance or distance buffers, no shade field, no ear-height slices or
-        foliage cover; the buffers of one viewpoint are dropped before the next is cast. Terms that
-        are absent (module docstring) are not computed."""
+        foliage cover. The views splat the plants over what the site alone does to each viewpoint,
+        computed once (:func:`~greenscapes.sim.views.view_terms`). Terms that are absent (module
+        docstring) are not computed."""
         self._check_site(scene)
-        geom = RayGeometry.from_scene(scene, buildings=self.buildings)
-        plants = RayGeometry.from_scene(scene, buildings=([], []), grid_of=geom)
+        plants = RayGeometry.from_scene(scene, buildings=([], []))
         v = self.config.views
         vp = self.static.viewpoints
         per_view = []
-        for xy, az, rays in zip(vp.xy_m, vp.azimuth_deg, self._open_rays, strict=True):
-            disc, eye_cls = view_terms(geom, plants, rays, xy, vp.eye_height_m, float(az), v.fisheye_px,
+        for xy, az, site in zip(vp.xy_m, vp.azimuth_deg, self._site_views, strict=True):
+            disc, eye_cls = view_terms(plants, site, xy, vp.eye_height_m, float(az), v.fisheye_px,
                                        v.eye_px, v.projection, v.hfov_deg)  # fmt: skip
             svf = disc_sky_view_factor(disc, v.fisheye_px, v.projection)
             per_view.append(self._view_metrics(svf, eye_cls))

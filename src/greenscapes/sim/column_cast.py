@@ -82,7 +82,7 @@ def column_slopes(directions: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, fastmath=False)
-def _slope_range(s0: float, s1: float, k0: float, k1: float) -> tuple[float, float]:
+def slope_range(s0: float, s1: float, k0: float, k1: float) -> tuple[float, float]:
     """Slopes m of the rays from the eye that can meet the box s ∈ [s0, s1], z − o_z ∈ [k0, k1]
     (0 ≤ s0 ≤ s1): [min(k0/s0, k0/s1), max(k1/s0, k1/s1)]. When the box reaches the eye's vertical
     (s0 = 0), k0 ≤ 0 leaves the range open below (−∞) and k1 ≥ 0 open above (+∞)."""
@@ -97,7 +97,7 @@ def _slope_range(s0: float, s1: float, k0: float, k1: float) -> tuple[float, flo
 
 
 @njit(cache=True, fastmath=False)
-def _row_range(slopes: np.ndarray, lo: float, hi: float) -> tuple[int, int]:
+def row_range(slopes: np.ndarray, lo: float, hi: float) -> tuple[int, int]:
     """Rows r whose slope m_r (falling with r) lies in [lo, hi], widened by one row each way (by
     bisection; empty when first > last)."""
     rows = slopes.shape[0]
@@ -202,8 +202,8 @@ def _column_kernel(
                             k0 = k1 = b_height[i] - oz
                         if s1 < 0.0:
                             continue
-                        m_lo, m_hi = _slope_range(max(s0, 0.0), s1, k0, k1)
-                        ra, rb = _row_range(slopes[col], m_lo, m_hi)
+                        m_lo, m_hi = slope_range(max(s0, 0.0), s1, k0, k1)
+                        ra, rb = row_range(slopes[col], m_lo, m_hi)
                         for r in range(max(ra, open_lo), min(rb, open_hi) + 1):
                             if lim[r] <= s_enter:
                                 continue

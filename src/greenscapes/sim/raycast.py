@@ -189,11 +189,10 @@ class RayGeometry:
         scene: Scene,
         cell_m: float | None = None,
         buildings: Buildings | None = None,
-        grid_of: RayGeometry | None = None,
     ) -> RayGeometry:
         """Crowns and trunks of the scene's instances and the site's buildings (``buildings``: the
-        :func:`site_buildings` of the scene's site, computed when not given; ``cell_m``, ``grid_of``:
-        see :meth:`from_arrays`)."""
+        :func:`site_buildings` of the scene's site, computed when not given; ``cell_m``: see
+        :meth:`from_arrays`)."""
         lib = scene.static.library
         tau = crown_transmissivity(lib, scene.species, scene.z[:, 3])
         trunk_d = np.array([s.trunk_diameter_m for s in lib.species])[scene.species]
@@ -201,7 +200,7 @@ class RayGeometry:
         trunk_top = scene.z[:, 2] * lib.crown_base_ratio[scene.species]
         rings, heights = site_buildings(scene.static.site) if buildings is None else buildings
         return cls.from_arrays(centre, axes, tau, 0.5 * trunk_d * scene.scale[:, 0], trunk_top, rings,
-                               heights, cell_m, grid_of)  # fmt: skip
+                               heights, cell_m)  # fmt: skip
 
     @classmethod
     def from_arrays(
@@ -214,15 +213,10 @@ class RayGeometry:
         building_rings_m: list[list[np.ndarray]],
         building_height_m: list[float],
         cell_m: float | None = None,
-        grid_of: RayGeometry | None = None,
     ) -> RayGeometry:
         """From raw arrays (see the attributes); ``building_rings_m[k]`` lists closed (p, 2) rings.
 
-        ``cell_m`` overrides the grid cell size [m] (default: the mean crown diameter). ``grid_of``
-        takes the grid (origin, cell, shape) of another geometry instead, which must cover these
-        objects: a geometry of the same crowns without the buildings then lists the crowns in the
-        same cells and order, so that a ray crosses them in the same order (bit-identical products
-        of transmissivities).
+        ``cell_m`` overrides the grid cell size [m] (default: the mean crown diameter).
         """
         centre = np.ascontiguousarray(crown_centre_m, dtype=np.float64).reshape(-1, 3)
         axes = np.ascontiguousarray(crown_axes_m, dtype=np.float64).reshape(-1, 3)
@@ -252,17 +246,11 @@ class RayGeometry:
             lo, hi = every[:, :2].min(axis=0) - PAD_M, every[:, 2:].max(axis=0) + PAD_M
         else:
             lo, hi = np.zeros(2), np.ones(2)
-        if grid_of is not None:
-            lo, cell, (nx, ny) = np.array(grid_of.grid_origin_m), grid_of.cell_m, grid_of.grid_shape
-            top = lo + cell * np.array([nx, ny])
-            if len(every) and (np.any(every[:, :2] - PAD_M < lo) or np.any(every[:, 2:] + PAD_M > top)):
-                raise ValueError("grid_of: the objects extend beyond the other geometry's grid")
-        else:
-            if cell_m is None and len(axes):
-                cell_m = CELL_PER_CROWN_DIAMETER * 2.0 * float(np.mean(axes[:, :2]))
-            cell_m = DEFAULT_CELL_M if cell_m is None else cell_m
-            cell = max(float(cell_m), MIN_CELL_M, float((hi - lo).max()) / MAX_CELLS_PER_AXIS)
-            nx, ny = (int(v) for v in np.maximum(np.ceil((hi - lo) / cell), 1))
+        if cell_m is None and len(axes):
+            cell_m = CELL_PER_CROWN_DIAMETER * 2.0 * float(np.mean(axes[:, :2]))
+        cell_m = DEFAULT_CELL_M if cell_m is None else cell_m
+        cell = max(float(cell_m), MIN_CELL_M, float((hi - lo).max()) / MAX_CELLS_PER_AXIS)
+        nx, ny = (int(v) for v in np.maximum(np.ceil((hi - lo) / cell), 1))
         z_top = max([0.0, *(centre[:, 2] + axes[:, 2]), *trunk_top, *b_height]) + PAD_M
         pad = PAD_M * np.array([-1.0, -1.0, 1.0, 1.0])
         grid = (lo, cell, nx, ny)

@@ -26,6 +26,7 @@ import numpy as np
 from greenscapes.sim.column_cast import cast_columns, column_slopes
 from greenscapes.sim.ray_primitives import BUILDING
 from greenscapes.sim.raycast import SKY, RayGeometry, cast_rays, ray_sectors, reach_table
+from greenscapes.sim.splat import splat_eye_classes, splat_fisheye
 from greenscapes.viewpoint import Viewpoints
 
 PROJECTIONS = ("orthographic", "equisolid")
@@ -134,12 +135,16 @@ def render_viewpoint(
 
     ``eye_px`` is (width, height); see :func:`~greenscapes.sim.raycast.cast_rays` for the buffers.
     The eye-level view is a segmentation (the skyline needs no transmittance), cast first-hit only,
-    one traversal per image column (:func:`~greenscapes.sim.column_cast.cast_columns`).
+    one traversal per image column (:func:`~greenscapes.sim.column_cast.cast_columns`). The
+    transmittance of the pixels the cast finds open (T > 0) is splatted (:func:`fisheye_transmittance`),
+    as :func:`view_terms` computes it: the two agree bit for bit.
     """
     origin = np.array([float(xy_m[0]), float(xy_m[1]), float(eye_height_m)])
     _, valid, _ = fisheye_rays(fisheye_px, projection)
     cls, inst, trans, dist = _fisheye_cast(geom, origin, fisheye_px, projection)
     n = fisheye_px
+    trans = fisheye_transmittance(geom, origin, _scatter(trans > 0.0, valid, False, bool, n).ravel(), n,
+                                  projection)  # fmt: skip
     out: dict[str, Any] = {
         "fisheye_cls": _scatter(cls, valid, SKY, np.uint8, n),
         "fisheye_instance": _scatter(inst, valid, -1, np.int32, n),
@@ -153,43 +158,66 @@ def render_viewpoint(
 
 
 @dataclass(frozen=True)
-class OpenRays:
-    """The valid fisheye rays of one viewpoint that miss every building (:func:`open_rays`).
+class SiteView:
+    """What the site alone, buildings and ground, does to one viewpoint's views (:func:`site_view`).
 
     Attributes
     ----------
-    open
-        (k,) bool over the valid pixels of :func:`fisheye_rays`.
-    directions, sectors
-        (o, 3) C-contiguous unit directions and (o,) azimuth sectors of the open rays.
+    open_px
+        (N²,) bool, row-major: the valid fisheye pixels whose rays hit no building.
+    eye_cls, eye_distance_m
+        (h, w) first-hit class (BUILDING, GROUND or SKY) and distance [m] (∞: sky) of the eye-level
+        view without plants.
     """
 
-    open: np.ndarray
-    directions: np.ndarray
-    sectors: np.ndarray
+    open_px: np.ndarray
+    eye_cls: np.ndarray
+    eye_distance_m: np.ndarray
 
 
-def open_rays(
-    buildings: RayGeometry, xy_m: np.ndarray, eye_height_m: float, fisheye_px: int = 256,
+def site_view(
+    buildings: RayGeometry,
+    xy_m: np.ndarray,
+    eye_height_m: float,
+    azimuth_deg: float,
+    fisheye_px: int = 256,
+    eye_px: tuple[int, int] = (512, 128),
     projection: str = "orthographic",
-) -> OpenRays:  # fmt: skip
-    """The fisheye rays from (x, y, eye height) [m] that hit no building of ``buildings`` (a geometry
-    of the site's buildings alone).
+    hfov_deg: float = 90.0,
+) -> SiteView:
+    """The :class:`SiteView` of the viewpoint at (x, y, eye height) [m] looking along ``azimuth_deg``,
+    from a geometry of the site's buildings alone; it does not depend on the planting.
 
     A ray that hits an opaque surface has transmittance 0 whatever else it crosses
-    (:mod:`~greenscapes.sim.raycast`), so the others read 0 for every planting and are not cast again
-    (:func:`view_terms`).
+    (:mod:`~greenscapes.sim.raycast`), so the fisheye's blocked pixels read 0 for every planting; at
+    eye level a plant shows where it stands before the site's own first hit (:func:`view_terms`).
     """
     origin = np.array([float(xy_m[0]), float(xy_m[1]), float(eye_height_m)])
-    is_open = _fisheye_cast(buildings, origin, fisheye_px, projection)[0] != BUILDING
-    sel, sectors = _valid_rays(fisheye_px, projection)
-    return OpenRays(is_open, np.ascontiguousarray(sel[is_open]), np.ascontiguousarray(sectors[is_open]))
+    _, valid, _ = fisheye_rays(fisheye_px, projection)
+    is_open = np.zeros(len(valid), dtype=bool)
+    is_open[valid] = _fisheye_cast(buildings, origin, fisheye_px, projection)[0] != BUILDING
+    w, h = eye_px
+    eye, slopes = _eye_columns(w, h, float(hfov_deg), float(azimuth_deg))
+    cls, _, dist = cast_columns(buildings, origin, eye, slopes)
+    for a in (is_open, cls, dist):
+        a.flags.writeable = False
+    return SiteView(is_open, cls, dist)
+
+
+def fisheye_transmittance(
+    geom: RayGeometry, origin_m: np.ndarray, open_px: np.ndarray, fisheye_px: int, projection: str
+) -> np.ndarray:
+    """(k,) float32 transmittance of the valid pixels (row-major) of the fisheye from ``origin_m``:
+    the crowns and trunks of ``geom`` splatted on the (N²,) ``open_px``
+    (:func:`~greenscapes.sim.splat.splat_fisheye`), 0 elsewhere."""
+    dirs, valid, _ = fisheye_rays(fisheye_px, projection)
+    full = splat_fisheye(geom, origin_m, dirs, open_px, fisheye_px, projection == "equisolid")
+    return full[valid]
 
 
 def view_terms(
     geom: RayGeometry,
-    plants: RayGeometry,
-    rays: OpenRays,
+    site: SiteView,
     xy_m: np.ndarray,
     eye_height_m: float,
     azimuth_deg: float,
@@ -200,21 +228,18 @@ def view_terms(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Only what the view metrics read: the (k,) ``fisheye_transmittance`` of the valid pixels
     (:func:`fisheye_rays`, row-major) and the (h, w) ``eye_cls`` of :func:`render_viewpoint` (the same
-    values), without the instance and distance buffers.
+    values, bit for bit), without the instance and distance buffers and without a ray walk.
 
-    ``geom`` is the whole scene (for the eye-level view), ``plants`` its crowns and trunks alone on
-    ``geom``'s grid (:meth:`RayGeometry.from_scene` with ``grid_of``) and ``rays`` this viewpoint's
-    :func:`open_rays`. The fisheye casts only the rays that miss every building, against the plants
-    (no wall tests): T = 0 on the others, and on these the same crowns are crossed in the same
-    order, so the transmittance is the full cast's, bit for bit.
+    ``site`` is this viewpoint's :func:`site_view`. The plants of ``geom`` (its buildings are not
+    read) are splatted on the fisheye pixels that miss every building
+    (:func:`fisheye_transmittance`) and over the site's eye-level first hits
+    (:func:`~greenscapes.sim.splat.splat_eye_classes`).
     """
     origin = np.array([float(xy_m[0]), float(xy_m[1]), float(eye_height_m)])
-    trans = np.zeros(len(rays.open), dtype=np.float32)
-    trans[rays.open] = cast_rays(plants, origin, rays.directions, reach=reach_table(plants, origin),
-                                 sectors=rays.sectors)[2]  # fmt: skip
+    trans = fisheye_transmittance(geom, origin, site.open_px, fisheye_px, projection)
     w, h = eye_px
     eye, slopes = _eye_columns(w, h, float(hfov_deg), float(azimuth_deg))
-    return trans, cast_columns(geom, origin, eye, slopes)[0]
+    return trans, splat_eye_classes(geom, origin, eye, slopes, site.eye_cls, site.eye_distance_m)
 
 
 def render_all(
