@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from greenscapes.config import SiteConfig
+from greenscapes.layout.context import main_axis
 from greenscapes.layout.styles import load_styles
 from greenscapes.pipeline import load_site, style_scene
 from greenscapes.sim.style_metrics import layout_descriptors
@@ -61,16 +62,18 @@ def main() -> None:
     for site, (path, lot) in SITES.items():
         loaded = load_site(path, lot, SiteConfig(existing_trees="remove"))
         lot_m, frame = loaded.context().lot, loaded.site.frame
+        axis = main_axis(loaded.site)
+        axis_line = (np.array(axis.point_m), axis.bearing_deg)
         planting = loaded.masks.grid.mask_polygon(loaded.masks.planting)
         kept = load_site(path, lot, SiteConfig()).existing
         if len(kept) >= 10:
             real[site] = layout_descriptors(kept.xy_m, kept.radius_m, kept.cls, lot_m, None,
-                                            frame.local_to_lonlat(kept.xy_m))  # fmt: skip
+                                            frame.local_to_lonlat(kept.xy_m), axis_line)  # fmt: skip
         for style in styles:
             for seed in range(args.seeds):
                 scene = style_scene(loaded, style, seed, repaired=True)
                 d = layout_descriptors(scene.xy_m, scene.crown_radius_m(), scene.cls, lot_m, planting,
-                                       frame.local_to_lonlat(scene.xy_m))  # fmt: skip
+                                       frame.local_to_lonlat(scene.xy_m), axis_line)  # fmt: skip
                 aims = load_styles()[style].aims
                 misses = [k for k, (lo, hi) in aims.items() if d.get(k) is None or not lo <= d[k] <= hi]
                 rows.append(

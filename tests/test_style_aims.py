@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from greenscapes.config import SiteConfig
+from greenscapes.layout.context import main_axis
 from greenscapes.layout.styles import Irregularity, load_styles
 from greenscapes.pipeline import load_site, style_scene
 from greenscapes.sim.style_metrics import layout_descriptors
@@ -25,7 +26,23 @@ AIMED = [name for name, style in load_styles().items() if style.aims]
 
 
 def test_the_main_styles_state_their_aims() -> None:
-    assert {"picturesque", "woodland", "modernist", "infrastructural"} <= set(AIMED)
+    assert {"formal", "picturesque", "woodland", "modernist", "infrastructural"} <= set(AIMED)
+
+
+@pytest.mark.parametrize("site", ["esplanadi", "kaisaniemi"])
+def test_formal_is_mirrored_about_a_straight_main_path(site: str) -> None:
+    """Where the lot has a straight main path the formal plan's main axis runs along it, and 0.8 or
+    more of its trees have a twin across it (the issue's bar); the demo's informal path net has none."""
+    path, lot = SITES[site]
+    loaded = load_site(path, lot, SiteConfig(existing_trees="remove"))
+    axis = main_axis(loaded.site)
+    assert axis.main_path and not main_axis(load_site(None, None, SiteConfig()).site).main_path
+    for seed in (0, 1):
+        scene = style_scene(loaded, "formal", seed, repaired=True)
+        got = layout_descriptors(scene.xy_m, scene.crown_radius_m(), scene.cls, loaded.site.lot,
+                                 axis=(np.array(axis.point_m), axis.bearing_deg))  # fmt: skip
+        assert got["mirror_symmetry"] >= 0.8, (seed, got["mirror_symmetry"])
+        assert got["mirror_axis_bearing_deg"] == pytest.approx(axis.bearing_deg)
 
 
 @pytest.mark.parametrize("site", list(SITES))
@@ -33,11 +50,15 @@ def test_every_style_lands_inside_its_aims(site: str) -> None:
     path, lot = SITES[site]
     loaded = load_site(path, lot, SiteConfig(existing_trees="remove"))
     lot_m, planting = loaded.context().lot, loaded.masks.grid.mask_polygon(loaded.masks.planting)
+    axis = main_axis(loaded.site)
+    line = (np.array(axis.point_m), axis.bearing_deg)
     missed = []
     for name in AIMED:
         for seed in (0, 1):
             scene = style_scene(loaded, name, seed, repaired=True)
-            got = layout_descriptors(scene.xy_m, scene.crown_radius_m(), scene.cls, lot_m, planting)
+            got = layout_descriptors(
+                scene.xy_m, scene.crown_radius_m(), scene.cls, lot_m, planting, axis=line
+            )
             for key, (lo, hi) in load_styles()[name].aims.items():
                 if got[key] is None or not lo <= got[key] <= hi:
                     missed.append(f"{name} seed {seed}: {key} {got[key]} not in [{lo}, {hi}]")

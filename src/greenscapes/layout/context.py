@@ -3,12 +3,18 @@
 Everything is in local metres except the masks. The lot's main axis follows the site's own geometry:
 the length-weighted dominant direction (modulo 90°) of the paths inside the lot, taking of its two
 perpendicular directions the one closer to the long side of the lot's minimum rotated rectangle
-(that long side itself when the lot has no paths). The building orientation is the dominant
-direction of building edges modulo 90° (the grid a modernist layout aligns to).
+(that long side itself when the lot has no paths). When the lot has a straight main path — a
+straight run of a path centreline inside the lot (:func:`straight_runs`) at least
+:data:`MAIN_PATH_MIN_M` long, within :data:`MAIN_PATH_TOLERANCE_DEG` of that direction and passing
+within :data:`MAIN_PATH_OFFSET_SHARE` of the lot's width of its centroid — the axis runs along the
+longest such run, through the foot of the centroid on it: the axis a formal plan is mirrored about.
+The building orientation is the dominant direction of building edges modulo 90° (the grid a
+modernist layout aligns to).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -20,6 +26,14 @@ from shapely.geometry.base import BaseGeometry
 from greenscapes.geo import Grid
 from greenscapes.site.raster import Masks
 from greenscapes.site.site import Site
+
+#: A straight main path is at least this long [m] ...
+MAIN_PATH_MIN_M = 40.0
+#: ... within this angle [°] of the lot's axis direction ...
+MAIN_PATH_TOLERANCE_DEG = 12.0
+#: ... and its line passes this share of the lot's width (the short side of its minimum rotated
+#: rectangle) or less from the lot's centroid: a path along one side would mirror the plan off the lot.
+MAIN_PATH_OFFSET_SHARE = 0.15
 
 
 @dataclass(frozen=True)
@@ -33,9 +47,12 @@ class SiteContext:
     lot
         Lot polygon [m].
     centre_m
-        Lot centroid [m] (the local origin up to float rounding).
+        A point of the main axis [m], the origin of the layout frames: the lot centroid, or its foot
+        on the straight main path (module docstring).
     axis_rad
         Main-axis direction, radians counter-clockwise from +x (east), in [0, π).
+    main_path
+        Whether the axis runs along a straight main path.
     building_rad
         Dominant building-edge direction modulo π/2, radians; the main axis when there are none.
     paths
@@ -63,6 +80,7 @@ class SiteContext:
     lot: BaseGeometry
     centre_m: tuple[float, float]
     axis_rad: float
+    main_path: bool
     building_rad: float
     paths: tuple[tuple[BaseGeometry, float], ...]
     roads: tuple[tuple[BaseGeometry, float], ...]
@@ -129,33 +147,80 @@ def _dominant_direction(lines: list[BaseGeometry], period: float) -> float | Non
     return (math.atan2(s, c) * period / (2 * np.pi)) % period
 
 
+def straight_runs(lines: list[BaseGeometry], min_length_m: float) -> list[tuple[np.ndarray, np.ndarray, int]]:
+    """Straight runs of at least ``min_length_m`` [m] of the given lines (simplified to 1 m), longest
+    first: (start (2,), end (2,), index of the line)."""
+    out: list[tuple[np.ndarray, np.ndarray, int]] = []
+    for k, geom in enumerate(lines):
+        for line in shapely.get_parts(geom):
+            c = shapely.get_coordinates(shapely.simplify(line, 1.0))
+            out.extend((a, b, k) for a, b in itertools.pairwise(c) if np.hypot(*(b - a)) >= min_length_m)
+    return sorted(out, key=lambda run: -float(np.hypot(*(run[1] - run[0]))))
+
+
+@dataclass(frozen=True)
+class MainAxis:
+    """A lot's main axis (module docstring): a point of it [m], its direction [rad counter-clockwise
+    from +x, in [0, π)] and whether it runs along a straight main path."""
+
+    point_m: tuple[float, float]
+    rad: float
+    main_path: bool
+
+    @property
+    def bearing_deg(self) -> float:
+        """The direction as a bearing [°] clockwise from north, in [0, 180)."""
+        return (90.0 - math.degrees(self.rad)) % 180.0
+
+
+def main_axis(site: Site) -> MainAxis:
+    """The lot's main axis (module docstring)."""
+    rect = shapely.minimum_rotated_rectangle(site.lot)
+    ring = shapely.get_coordinates(rect)[:4]
+    edges = np.diff(np.vstack([ring, ring[:1]]), axis=0)
+    sides = np.hypot(edges[:, 0], edges[:, 1])
+    longest = edges[np.argmax(sides)]
+    axis = math.atan2(longest[1], longest[0]) % math.pi
+    inner = [
+        g
+        for g in (shapely.intersection(r.geometry, site.lot) for r in site.regions_of("path"))
+        if not g.is_empty
+    ]
+    grid_dir = _dominant_direction(inner, math.pi / 2)
+    if grid_dir is not None:
+        options = (grid_dir, grid_dir + math.pi / 2)
+        axis = min(options, key=lambda a: abs(((a - axis + math.pi / 2) % math.pi) - math.pi / 2)) % math.pi
+    centre = np.asarray(site.lot.centroid.coords[0])
+    tol = math.radians(MAIN_PATH_TOLERANCE_DEG)
+    for a, b, _ in straight_runs(inner, MAIN_PATH_MIN_M):
+        d = b - a
+        ang = math.atan2(d[1], d[0]) % math.pi
+        u = d / np.hypot(*d)
+        foot = a + float((centre - a) @ u) * u
+        central = float(np.hypot(*(foot - centre))) <= MAIN_PATH_OFFSET_SHARE * float(sides.min())
+        if central and abs(((ang - axis + math.pi / 2) % math.pi) - math.pi / 2) <= tol:
+            return MainAxis((float(foot[0]), float(foot[1])), ang, True)
+    return MainAxis((float(centre[0]), float(centre[1])), axis, False)
+
+
 def build_context(
     site: Site, masks: Masks, standing: tuple[np.ndarray, np.ndarray] | None = None
 ) -> SiteContext:
     """Pre-compute the site facts for the style engine; ``standing`` = ((m, 2) centres [m], (m,)
     crown radii [m]) of the trees kept standing."""
-    rect = shapely.minimum_rotated_rectangle(site.lot)
-    ring = shapely.get_coordinates(rect)[:4]
-    edges = np.diff(np.vstack([ring, ring[:1]]), axis=0)
-    longest = edges[np.argmax(np.hypot(edges[:, 0], edges[:, 1]))]
-    axis = math.atan2(longest[1], longest[0]) % math.pi
-    inner_paths = [shapely.intersection(r.geometry, site.lot) for r in site.regions_of("path")]
-    grid_dir = _dominant_direction([g for g in inner_paths if not g.is_empty], math.pi / 2)
-    if grid_dir is not None:
-        options = (grid_dir, grid_dir + math.pi / 2)
-        axis = min(options, key=lambda a: abs(((a - axis + math.pi / 2) % math.pi) - math.pi / 2)) % math.pi
+    axis = main_axis(site)
     buildings = [r.geometry.boundary for r in site.regions_of("building")]
     building = _dominant_direction(buildings, math.pi / 2)
     res = masks.grid.resolution_m
-    centroid = site.lot.centroid
     return SiteContext(
         grid=masks.grid,
         planting=masks.planting,
         editable=masks.editable,
         lot=site.lot,
-        centre_m=(float(centroid.x), float(centroid.y)),
-        axis_rad=axis,
-        building_rad=axis if building is None else building,
+        centre_m=axis.point_m,
+        axis_rad=axis.rad,
+        main_path=axis.main_path,
+        building_rad=axis.rad if building is None else building,
         paths=tuple((r.geometry, r.width_m or 2.0) for r in site.regions_of("path")),
         roads=tuple((r.geometry, r.width_m or 6.0) for r in site.regions_of("road")),
         planting_rc=np.argwhere(masks.planting),

@@ -9,7 +9,6 @@ s = (x − x₀)·cosθ + (y − y₀)·sinθ, t = −(x − x₀)·sinθ + (y �
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -18,7 +17,7 @@ from typing import Any
 import numpy as np
 import shapely
 
-from greenscapes.layout.context import SiteContext
+from greenscapes.layout.context import SiteContext, straight_runs
 from greenscapes.plants.species import PLANT_CLASSES
 
 Params = Mapping[str, Any]
@@ -164,14 +163,8 @@ def _concat(env: Env, parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], to
 
 def _straight_segments(env: Env, min_length: float) -> list[tuple[np.ndarray, np.ndarray, float]]:
     """Straight runs (≥ min_length) of the path centrelines, longest first: (p0, p1, width)."""
-    out = []
-    for geom, width in env.ctx.paths:
-        for line in getattr(geom, "geoms", [geom]):
-            c = shapely.get_coordinates(shapely.simplify(line, 1.0))
-            for a, b in itertools.pairwise(c):
-                if np.hypot(*(b - a)) >= min_length:
-                    out.append((a, b, width))
-    return sorted(out, key=lambda seg: -float(np.hypot(*(seg[1] - seg[0]))))
+    runs = straight_runs([g for g, _ in env.ctx.paths], min_length)
+    return [(a, b, env.ctx.paths[k][1]) for a, b, k in runs]
 
 
 def path_allee(env: Env, p: Params) -> Candidates:
@@ -188,12 +181,7 @@ def path_allee(env: Env, p: Params) -> Candidates:
         : int(p.get("max_paths", 50))
     ]:
         d = b - a
-        ang = math.atan2(d[1], d[0])
-        dev = min(
-            abs(((ang - theta + math.pi / 2) % math.pi) - math.pi / 2),
-            abs(((ang - theta) % math.pi) - math.pi / 2) if p.get("cross") else math.pi,
-        )
-        if dev > tol:
+        if _deviation_rad(d, theta, bool(p.get("cross"))) > tol:
             continue
         n = np.array([-d[1], d[0]]) / np.hypot(*d)
         off = width / 2 + float(p["offset_m"])
@@ -208,6 +196,39 @@ def path_allee(env: Env, p: Params) -> Candidates:
                 pts = _lattice_row(env, theta, t, lo + margin, hi - margin, spacing)
             else:
                 pts = _line(a_side, b_side, spacing, margin)
+            parts.append((pts, env.classes(p, len(pts)), np.full(len(pts), env.groups(1)[0])))
+    return _concat(env, parts, float(p.get("touch", 1.0)))
+
+
+def _deviation_rad(d: np.ndarray, theta: float, cross: bool) -> float:
+    """Angle [rad] between the direction d (2,) and the frame axis θ (modulo π), or the smaller of
+    that and its angle to the cross axis when ``cross``."""
+    ang = math.atan2(d[1], d[0])
+    along = abs(((ang - theta + math.pi / 2) % math.pi) - math.pi / 2)
+    return min(along, abs(((ang - theta) % math.pi) - math.pi / 2)) if cross else along
+
+
+def edge_allee(env: Env, p: Params) -> Candidates:
+    """Allées along the lot's straight edges (the mall or boundary allée of a formal square).
+
+    Every straight run of the lot boundary (simplified to 1 m) at least ``min_length_m`` long and
+    within ``align_tolerance_deg`` of the frame axis (or, with ``cross``, of either axis) gets one
+    row at each inset of ``insets_m`` inside the lot: trees ``spacing_m`` apart, centred on the run
+    (so that opposite edges of a symmetric lot mirror each other), ``end_margin_m`` free at its ends.
+    """
+    theta = env.angle(p)
+    tol = math.radians(float(p.get("align_tolerance_deg", 10.0)))
+    spacing, margin = float(p["spacing_m"]), float(p.get("end_margin_m", 4.0))
+    parts = []
+    for a, b, _ in straight_runs([shapely.boundary(env.ctx.lot)], float(p.get("min_length_m", 40.0))):
+        d = b - a
+        if _deviation_rad(d, theta, bool(p.get("cross"))) > tol:
+            continue
+        n = np.array([-d[1], d[0]]) / np.hypot(*d)
+        if not shapely.contains_xy(env.ctx.lot, *(0.5 * (a + b) + 2.0 * n)):
+            n = -n
+        for inset in p["insets_m"]:
+            pts = _line(a + float(inset) * n, b + float(inset) * n, spacing, margin)
             parts.append((pts, env.classes(p, len(pts)), np.full(len(pts), env.groups(1)[0])))
     return _concat(env, parts, float(p.get("touch", 1.0)))
 
@@ -426,11 +447,16 @@ def solitaires(env: Env, p: Params) -> Candidates:
 
 
 def grid_groves(env: Env, p: Params) -> Candidates:
-    """Square-grid groves in rectangular blocks aligned to the buildings (or an axis)."""
+    """Grid groves in rectangular blocks aligned to the buildings (or an axis): trees ``spacing_m``
+    apart along the frame axis and ``row_spacing_m`` (default: the same, a square grid) across it;
+    with ``lattice = true`` at the multiples of ``spacing_m`` along the axis, in step with the
+    allées of :func:`axis_rows`. A block is planted only where at least ``min_inside`` (default 0)
+    of its trees stand on plantable ground: a grove is whole or absent."""
     theta = env.angle(p)
     s0, s1, t0, t1 = env.lot_extent(theta)
     bw, bh = (float(v) for v in p["block_m"])
     spacing = float(p["spacing_m"])
+    across = float(p.get("row_spacing_m", spacing))
     gap = float(p.get("gap_m", spacing))
     blocks = [(s, t) for s in np.arange(s0, s1, bw + gap) for t in np.arange(t0, t1, bh + gap)]
     keep = env.rng.random(len(blocks)) < float(p.get("coverage", 0.5))
@@ -438,10 +464,11 @@ def grid_groves(env: Env, p: Params) -> Candidates:
     for (s, t), k in zip(blocks, keep, strict=True):
         if not k:
             continue
-        ss, tt = np.meshgrid(
-            np.arange(s + spacing / 2, s + bw, spacing), np.arange(t + spacing / 2, t + bh, spacing)
-        )
+        first = math.ceil(s / spacing) * spacing if p.get("lattice") else s + spacing / 2
+        ss, tt = np.meshgrid(np.arange(first, s + bw, spacing), np.arange(t + across / 2, t + bh, across))
         pts = env.from_frame(np.column_stack([ss.ravel(), tt.ravel()]), theta)
+        if len(pts) == 0 or env.ctx.plantable(pts).mean() < float(p.get("min_inside", 0.0)):
+            continue
         g = env.groups(1)[0]
         cls = env.classes(p, 1)
         parts.append((pts, np.full(len(pts), cls[0]), np.full(len(pts), g)))
@@ -614,6 +641,7 @@ def arcs(env: Env, p: Params) -> Candidates:
 GENERATORS: Mapping[str, Callable[[Env, Params], Candidates]] = {
     "axis_rows": axis_rows,
     "path_allee": path_allee,
+    "edge_allee": edge_allee,
     "parterres": parterres,
     "axis_ends": axis_ends,
     "open_lawn": open_lawn,

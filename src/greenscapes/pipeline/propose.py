@@ -16,6 +16,7 @@ from greenscapes.export.geojson import write_feature_collection
 from greenscapes.export.manifest import manifest
 from greenscapes.export.outdir import check_output_dir, staged_output, write_json
 from greenscapes.export.rasters import write_png
+from greenscapes.layout.context import main_axis
 from greenscapes.layout.instances import Instances
 from greenscapes.layout.vlm_config import VlmSettings
 from greenscapes.pipeline.binding import BINDING_KEY, site_binding
@@ -219,6 +220,7 @@ def _build(
         ],
     }  # fmt: skip
     lonlat = site.frame.local_to_lonlat(scene.xy_m)
+    axis = main_axis(site)
     record = proposed.record | {
         "prompt": request.prompt,
         "source": source,
@@ -232,6 +234,7 @@ def _build(
             site.lot,
             masks.grid.mask_polygon(masks.planting),
             lonlat,
+            (np.array(axis.point_m), axis.bearing_deg),
         ),
         "viewpoints": len(viewpoints.xy_m),
         "viewpoints_from": "path network" if proposed.viewpoints is None else "vlm",

@@ -245,8 +245,8 @@ def _column_span(
     lo, hi = max(centre - alpha, -0.5 * math.pi), min(centre + alpha, 0.5 * math.pi)
     if lo >= hi:
         return 0, -1
-    c0 = np.searchsorted(ratio, math.tan(lo)) - 1
-    c1 = np.searchsorted(ratio, math.tan(hi)) + 1
+    c0 = int(np.searchsorted(ratio, math.tan(lo))) - 1
+    c1 = int(np.searchsorted(ratio, math.tan(hi))) + 1
     return max(c0, 0), min(c1, cols - 1)
 
 

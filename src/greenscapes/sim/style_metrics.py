@@ -738,6 +738,7 @@ def layout_descriptors(
     lot: shapely.Geometry,
     planting: shapely.Geometry | None = None,
     lonlat_deg: np.ndarray | None = None,
+    axis: tuple[np.ndarray, float] | None = None,
 ) -> dict[str, float | None]:
     """All layout descriptors of a planting as a JSON-ready dict (floats, None where undefined).
 
@@ -750,7 +751,8 @@ def layout_descriptors(
     - ``clark_evans_r``: :func:`clark_evans_r` over the lot's area, Donnelly-corrected with its
       perimeter.
     - ``mirror_symmetry``, ``mirror_axis_bearing_deg``: :func:`mirror_symmetry` (classes matched)
-      about :func:`best_mirror_axis` of the lot, and that axis' bearing [°].
+      about ``axis`` (the site's main axis, :func:`~greenscapes.layout.context.main_axis`), or
+      without it about :func:`best_mirror_axis` of the lot, and that axis' bearing [°].
     - ``open_lawn_fraction``, ``largest_open_disc_m``: :func:`open_lawn_fraction` over the lot.
     - ``row_fraction``, ``soft_orientation_entropy``: :func:`row_fraction`,
       :func:`soft_orientation_entropy`.
@@ -776,6 +778,9 @@ def layout_descriptors(
         The planting area, or None.
     lonlat_deg
         (n, 2) lon/lat [°] of the same plants, or None.
+    axis
+        A point (2,) [m] of the axis to measure the mirror symmetry about and its bearing [°]
+        clockwise from north, or None.
 
     Returns
     -------
@@ -799,7 +804,7 @@ def layout_descriptors(
     }
     spatial = n_trees >= 2
     if spatial:
-        axis_point, bearing = best_mirror_axis(t_xy, lot, cls=t_cls)
+        axis_point, bearing = best_mirror_axis(t_xy, lot, cls=t_cls) if axis is None else axis
         out |= {
             "clark_evans_r": clark_evans_r(t_xy, lot.area, lot.length),
             "mirror_symmetry": mirror_symmetry(t_xy, axis_point, bearing, cls=t_cls),
