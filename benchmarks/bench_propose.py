@@ -3,7 +3,8 @@
     python benchmarks/bench_propose.py [--lot relation/6627217] [--style picturesque] [--repeat 5]
 
 Stages: site context (pre-computed once per site), the style engine (placement + painting),
-extraction (segmentation, watershed, instances), viewpoints, style descriptors; ``total_s`` is
+extraction (segmentation, watershed, instances), viewpoints, the paper's style descriptors and the
+layout descriptors of ``proposal.json`` (density, canopy, clumping, symmetry, open lawn); ``total_s`` is
 one proposal with extraction after the site is loaded (the issue's 3 s budget), and the site
 load is reported separately.
 """
@@ -16,13 +17,16 @@ import statistics
 import time
 from pathlib import Path
 
+import numpy as np
+
 from greenscapes.config import SiteConfig
+from greenscapes.layout.context import main_axis
 from greenscapes.layout.extract import extract_instances
 from greenscapes.layout.procedural import propose
 from greenscapes.layout.styles import load_styles
 from greenscapes.layout.viewpoints import choose_viewpoints
 from greenscapes.pipeline import load_site
-from greenscapes.sim.style_metrics import style_descriptors
+from greenscapes.sim.style_metrics import layout_descriptors, style_descriptors
 from greenscapes.site.raster import conditioning_image
 
 HELSINKI = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "osm" / "helsinki_center.osm.pbf"
@@ -55,7 +59,13 @@ def main() -> None:
             t.append(time.perf_counter())
             choose_viewpoints(loaded.site, loaded.masks)
             t.append(time.perf_counter())
-            style_descriptors(loaded.site.frame.local_to_lonlat(found.xy_m(loaded.masks.grid)))
+            xy = found.xy_m(loaded.masks.grid)
+            lonlat = loaded.site.frame.local_to_lonlat(xy)
+            style_descriptors(lonlat)
+            axis = main_axis(loaded.site)
+            layout_descriptors(xy, found.radius_m(loaded.masks.grid), found.cls, loaded.site.lot,
+                               loaded.masks.grid.mask_polygon(loaded.masks.planting), lonlat,
+                               (np.array(axis.point_m), axis.bearing_deg))  # fmt: skip
             t.append(time.perf_counter())
             for key, a, b in zip(stages, t, t[1:], strict=False):
                 stages[key].append(b - a)

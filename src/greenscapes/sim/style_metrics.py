@@ -720,11 +720,25 @@ def open_lawn_fraction(
         return {"open_fraction": math.nan, "largest_open_disc_m": math.nan}
     crown_edge = _edge_distance_m(xy, r, cells)
     reach_edge = crown_edge if reach_factor == 1.0 else _edge_distance_m(xy, reach_factor * r, cells)
-    to_boundary = shapely.distance(region.boundary, shapely.points(cells))
     return {
         "open_fraction": float(np.count_nonzero(reach_edge > 0.0) / len(cells)),
-        "largest_open_disc_m": float(max(0.0, np.minimum(crown_edge, to_boundary).max())),
+        "largest_open_disc_m": _largest_open_disc_m(cells, crown_edge, region.boundary),
     }
+
+
+def _largest_open_disc_m(cells: np.ndarray, crown_edge: np.ndarray, boundary: shapely.Geometry) -> float:
+    """max(0, max_c min(e(c), dist(c, ∂G))), the boundary distances taken only where they can still
+    matter: by decreasing crown-edge distance e, in chunks, until e falls to the best value found
+    (min(e, ·) ≤ e, so the rest cannot beat it); the same value as computing them all."""
+    order = np.argsort(-crown_edge, kind="stable")
+    best, chunk = 0.0, 1024
+    for start in range(0, len(order), chunk):
+        part = order[start : start + chunk]
+        if crown_edge[part[0]] <= best:
+            break
+        to_boundary = shapely.distance(boundary, shapely.points(cells[part]))
+        best = max(best, float(np.minimum(crown_edge[part], to_boundary).max()))
+    return best
 
 
 def _json_float(value: float) -> float | None:
