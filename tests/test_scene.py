@@ -14,9 +14,9 @@ from greenscapes.layout.existing import instances_from_trees, read_inventory
 from greenscapes.layout.viewpoints import choose_viewpoints
 from greenscapes.pipeline import LoadedSite, load_site
 from greenscapes.plants.species import PLANT_CLASSES, load_library
-from greenscapes.scene import MAX_SCALE, MIN_SCALE, StaticScene, build_scene
+from greenscapes.scene import HEIGHT_EXPONENT, MAX_SCALE, MIN_SCALE, StaticScene, build_scene, height_scale
 from greenscapes.sim.biomass import biomass_kg
-from tests.paths import HELSINKI
+from tests.paths import HELSINKI, SHARED_DATA
 
 
 @pytest.fixture(scope="module")
@@ -43,13 +43,38 @@ def test_build_scene_draws_species_within_class_and_scales_to_the_detected_size(
     assert np.array_equal(lib.class_index[scene.species], cls)
     mean_r = 0.5 * (lib.mu[scene.species, 0] + lib.mu[scene.species, 1])
     expected = np.clip(radius / mean_r, MIN_SCALE, MAX_SCALE)
-    assert np.allclose(scene.scale[:, 0], expected) and np.allclose(scene.scale[:, 1], expected)
+    assert np.allclose(scene.scale[:, 0], expected)
+    assert np.allclose(scene.scale[:, 1], np.clip(expected**HEIGHT_EXPONENT, MIN_SCALE, MAX_SCALE))
+    narrow = expected < 0.9  # a crown drawn narrower than its species' keeps more of its height
+    assert narrow.any() and np.all(scene.scale[narrow, 1] > scene.scale[narrow, 0])
     z = scene.z
     assert np.allclose(z[:, 0], lib.mu[scene.species, 0] * expected)
+    assert np.allclose(z[:, 2], lib.mu[scene.species, 2] * scene.scale[:, 1])
     assert np.allclose(z[:, 3:], lib.mu[scene.species, 3:])
     again = build_scene(xy, radius, cls, static, seed=1)
     assert np.array_equal(again.species, scene.species)
     assert not np.array_equal(build_scene(xy, radius, cls, static, seed=2).species, scene.species)
+
+
+def test_the_height_exponent_is_the_within_species_fit_of_the_measured_trees() -> None:
+    """β of height ∝ crown diameter^β within a species, refitted from the USDA Urban Tree Database:
+    the slope of ln(height) on ln(mean crown diameter) after removing each species' means (species
+    with ≥ 30 trees measured)."""
+    import pandas as pd
+
+    table = SHARED_DATA / "allometry" / "usda-urban-tree-database" / "TS3_Raw_tree_data.csv.gz"
+    trees = pd.read_csv(table, encoding="latin-1", usecols=["ScientificName", "TreeHt (m)", "AvgCdia (m)"])
+    trees = trees[(trees["TreeHt (m)"] > 0) & (trees["AvgCdia (m)"] > 0)]
+    trees = trees.groupby("ScientificName").filter(lambda g: len(g) >= 30)
+    by = trees.groupby("ScientificName")
+    lh, lw = np.log(trees["TreeHt (m)"]), np.log(trees["AvgCdia (m)"])
+    dh, dw = (
+        lh - lh.groupby(trees["ScientificName"]).transform("mean"),
+        lw - lw.groupby(trees["ScientificName"]).transform("mean"),
+    )
+    assert len(trees) > 14_000 and by.ngroups > 150
+    assert float((dh * dw).sum() / (dw * dw).sum()) == pytest.approx(HEIGHT_EXPONENT, abs=0.005)
+    assert np.array_equal(height_scale(np.array([1.0, 0.0, 9.0])), [1.0, MIN_SCALE, MAX_SCALE])
 
 
 def test_species_frequencies_follow_the_prior(static: StaticScene) -> None:

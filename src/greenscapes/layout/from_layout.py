@@ -20,7 +20,7 @@ import shapely
 from greenscapes.errors import InputError
 from greenscapes.export.geojson import EXISTING_SOURCE
 from greenscapes.plants.species import PLANT_CLASSES
-from greenscapes.scene import Scene, StaticScene, build_scene
+from greenscapes.scene import Scene, StaticScene, build_scene, height_scale
 from greenscapes.site.classes import parse_number
 from greenscapes.site.features import Feature
 from greenscapes.site.geojson import geojson_features, load_json
@@ -100,5 +100,5 @@ def layout_scene(layout: LayoutFile, static: StaticScene, seed: int = 0) -> Scen
     scene = build_scene(xy, np.nan_to_num(radius, nan=1.0), cls, static, seed, species, existing)
     mean_r = 0.5 * (scene.z0[:, 0] + scene.z0[:, 1])
     s_xy = np.where(np.isfinite(radius), radius / mean_r, 1.0)
-    s_z = np.where(np.isfinite(height), height / scene.z0[:, 2], s_xy)
+    s_z = np.where(np.isfinite(height), height / scene.z0[:, 2], height_scale(s_xy))
     return scene.with_scales(np.column_stack([s_xy, s_z]))
