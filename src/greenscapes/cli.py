@@ -277,6 +277,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--source", help="noise source 'x,y' in the site's local metres (default: main road)"
     )
     evaluate.add_argument("--date", help="sun path date YYYY-MM-DD (default: the summer solstice)")
+    export = sub.add_parser(
+        "export",
+        parents=[common, writes],
+        help="a design run's layout for other tools: UMEP CDSM/TDSM, tree inventory, GeoPackage, CityJSON",
+    )
+    export.add_argument("run_dir", type=Path, help="the output folder of 'greenscapes design'")
+    export.add_argument(
+        "--format",
+        choices=("cdsm", "inventory", "cityjson", "gpkg", "all"),
+        default="all",
+        help="what to write (default: %(default)s)",
+    )
+    export.add_argument("--out", type=Path, required=True, help="output folder")
 
     sub.add_parser("styles", parents=[common], help="list the style templates")
     sub.add_parser("presets", parents=[common], help="list the objective presets of 'design'")
@@ -445,6 +458,14 @@ def _run(args: argparse.Namespace) -> int:
         if not args.quiet:
             _print_metrics(metrics)
             print(f"wrote {args.out}")
+        return 0
+    if args.command == "export":
+        from greenscapes.pipeline.export import EXPORT_FORMATS, run_export
+
+        formats = EXPORT_FORMATS if args.format == "all" else (args.format,)
+        written = run_export(args.run_dir, formats, args.out, args.overwrite, progress)
+        if not args.quiet:
+            print(f"wrote {args.out}: {', '.join(written)}")
         return 0
     if args.command == "styles":
         from greenscapes.layout.styles import load_styles

@@ -134,6 +134,7 @@ def run_design(
     from greenscapes.optimize.refine import start, step
     from greenscapes.parallel import EXECUTORS, EvaluationJob, make_executor, one_blas_thread
     from greenscapes.pipeline.binding import BINDING_KEY, site_binding
+    from greenscapes.pipeline.export import write_exports
     from greenscapes.report.convergence import convergence_picture
     from greenscapes.report.evaluate_pictures import evaluate_pictures
 
@@ -203,6 +204,7 @@ def run_design(
         shutil.move(stage / "layout.geojson", stage / "layout_prior.geojson")
         write_feature_collection(stage / "layout.geojson", layout_features(refined), {BINDING_KEY: binding})
         write_scene_glb(refined, stage / "scene.glb")
+        write_exports(refined, stage / "exports")
         for name, scene, result in (("prior", prior, prior_result), ("refined", refined, refined_result)):
             (stage / name).mkdir()
             evaluate_pictures(stage / name, evaluator, scene, result, None)

@@ -1,0 +1,78 @@
+"""GeoPackage of the plants, in the lot's UTM CRS, written with GDAL through pyogrio.
+
+Layers:
+
+- ``plants``: one point per plant at (``x_m``, ``y_m``) with every column of the inventory
+  (:func:`~greenscapes.export.inventory.inventory_table`);
+- ``crowns``: the plan outline of each crown, the ellipse ((x − x_i)/a_i)² + ((y − y_i)/b_i)² = 1
+  (a_i east–west, b_i north–south semi-axis) as a polygon of :data:`ELLIPSE_VERTICES` vertices,
+  with ``tree_id``, ``species``, ``crown_width_ns_m`` and ``crown_width_ew_m``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyogrio
+import shapely
+from pyogrio.raw import write
+
+from greenscapes.export.inventory import inventory_table
+from greenscapes.scene import Scene
+
+#: File name of the GeoPackage in an export folder.
+GPKG_FILE = "plants.gpkg"
+#: Vertices of a crown ellipse polygon.
+ELLIPSE_VERTICES = 32
+_CROWN_COLUMNS = ("tree_id", "species", "crown_width_ns_m", "crown_width_ew_m")
+#: The change date GDAL records in ``gpkg_contents`` (fixed, so equal scenes give equal files, as
+#: every output of a run is deterministic).
+CHANGE_DATE = "2000-01-01T00:00:00.000Z"
+
+
+@contextmanager
+def _fixed_change_date() -> Iterator[None]:
+    """GDAL's ``OGR_CURRENT_DATE`` set to :data:`CHANGE_DATE` within the block, restored after."""
+    before = pyogrio.get_gdal_config_option("OGR_CURRENT_DATE")
+    pyogrio.set_gdal_config_options({"OGR_CURRENT_DATE": CHANGE_DATE})
+    try:
+        yield
+    finally:
+        pyogrio.set_gdal_config_options({"OGR_CURRENT_DATE": before})
+
+
+def crown_ellipses(xy_m: np.ndarray, a_m: np.ndarray, b_m: np.ndarray) -> np.ndarray:
+    """(n,) shapely polygons: (x_i + a_i·cos θ_k, y_i + b_i·sin θ_k), θ_k = 2πk/:data:`ELLIPSE_VERTICES`
+    (counter-clockwise), for (n, 2) centres and (n,) semi-axes in any one metric frame."""
+    theta = np.linspace(0.0, 2.0 * np.pi, ELLIPSE_VERTICES + 1)
+    theta[-1] = 0.0  # the ring closes exactly
+    ring = np.stack(
+        [xy_m[:, :1] + a_m[:, None] * np.cos(theta), xy_m[:, 1:2] + b_m[:, None] * np.sin(theta)], axis=-1
+    )
+    return shapely.polygons(ring)
+
+
+def _write_layer(
+    path: Path, layer: str, geometry_type: str, geometry: np.ndarray, table: pd.DataFrame, crs: str
+) -> None:
+    """One layer of ``table``'s columns and the shapely ``geometry`` (of ``geometry_type``)."""
+    write(
+        path, shapely.to_wkb(geometry), [table[c].to_numpy() for c in table.columns], list(table.columns),
+        layer=layer, driver="GPKG", geometry_type=geometry_type, crs=crs, append=path.exists(),
+    )  # fmt: skip
+
+
+def write_gpkg(scene: Scene, path: Path) -> None:
+    """Write the ``plants`` and ``crowns`` layers (module docstring) into the GeoPackage ``path``."""
+    crs = scene.static.site.frame.crs
+    table = inventory_table(scene)
+    xy = table[["x_m", "y_m"]].to_numpy(dtype=float)
+    ellipses = crown_ellipses(xy, 0.5 * table["crown_width_ew_m"].to_numpy(),
+                              0.5 * table["crown_width_ns_m"].to_numpy())  # fmt: skip
+    with _fixed_change_date():
+        _write_layer(path, "plants", "Point", shapely.points(xy), table, crs)
+        _write_layer(path, "crowns", "Polygon", ellipses, table[list(_CROWN_COLUMNS)], crs)

@@ -1,0 +1,258 @@
+"""The exports (issue 16), each read back with its ecosystem's reader: rasterio (CDSM/TDSM), pandas
+(inventory), geopandas/pyogrio (GeoPackage), cjio and the CityJSON 2.0 rules (CityJSON); and
+``greenscapes export`` on a design run folder."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import geopandas as gpd
+import numpy as np
+import pandas as pd
+import pyogrio
+import pyproj
+import pytest
+import rasterio
+from cjio.cityjson import CityJSON
+
+from greenscapes.cli import build_parser, main
+from greenscapes.config import SiteConfig
+from greenscapes.export.canopy_rasters import CDSM_FILE, TDSM_FILE
+from greenscapes.export.cityjson import CITYJSON_FILE, SCALE_M
+from greenscapes.export.gpkg import ELLIPSE_VERTICES, GPKG_FILE
+from greenscapes.export.inventory import COLUMNS, INVENTORY_FILE, dbh_coefficients
+from greenscapes.export.rasters import utm_geotransform
+from greenscapes.pipeline import LoadedSite, load_site, style_scene
+from greenscapes.pipeline.export import EXPORT_FORMATS, write_exports
+from greenscapes.scene import Scene
+
+EXPORT_FILES = {CDSM_FILE, TDSM_FILE, INVENTORY_FILE, GPKG_FILE, CITYJSON_FILE}
+
+
+@pytest.fixture(scope="module")
+def demo() -> LoadedSite:
+    return load_site(None, None, SiteConfig())
+
+
+@pytest.fixture(scope="module")
+def scene(demo: LoadedSite) -> Scene:
+    return style_scene(demo, "picturesque", 0, repaired=True)
+
+
+@pytest.fixture(scope="module")
+def exported(scene: Scene, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("exports") / "exports"
+    write_exports(scene, out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small design run folder, shared by the command tests."""
+    out = tmp_path_factory.mktemp("design") / "run"
+    args = ["design", "--prompt", "picturesque", "--generations", "2", "--executor", "serial"]
+    assert main([*args, "--out", str(out), "-q"]) == 0
+    return out
+
+
+def _isolated_trees(scene: Scene, k: int) -> np.ndarray:
+    """Indices of the k tallest trees whose centre lies under no other crown."""
+    centres, axes = scene.crowns()
+    d = centres[None, :, :2] - centres[:, None, :2]  # d[i, j] = centre j − centre i
+    q = 1.0 - (d[..., 0] / axes[:, None, 0]) ** 2 - (d[..., 1] / axes[:, None, 1]) ** 2  # j under i
+    np.fill_diagonal(q, -1.0)
+    alone = np.flatnonzero(~(q > 0).any(axis=0) & (scene.cls < 2))
+    return alone[np.argsort(-scene.z[alone, 2])][:k]
+
+
+def test_cdsm_and_tdsm_are_umep_height_rasters_on_the_site_grid(scene: Scene, exported: Path) -> None:
+    frame, masks = scene.static.site.frame, scene.static.masks
+    centres, axes = scene.crowns()
+    res = masks.grid.resolution_m
+    with rasterio.open(exported / CDSM_FILE) as cdsm_file, rasterio.open(exported / TDSM_FILE) as tdsm_file:
+        for f in (cdsm_file, tdsm_file):
+            assert f.crs.to_epsg() == frame.epsg and f.count == 1 and f.dtypes == ("float32",)
+            assert f.transform.almost_equals(utm_geotransform(masks, frame))
+            assert (f.height, f.width) == masks.grid.shape and f.nodata is None
+        cdsm, tdsm = cdsm_file.read(1), tdsm_file.read(1)
+        trees = _isolated_trees(scene, 3)
+        assert len(trees) == 3
+        ox, oy = frame.origin_xy_m
+        for i in trees:
+            row, col = cdsm_file.index(centres[i, 0] + ox, centres[i, 1] + oy)
+            a, b, h = axes[i]
+            # the ellipsoid top drops by h·(1 − √(1 − (δ/min(a, b))²)) over half a pixel diagonal δ
+            tolerance = h * (1.0 - math.sqrt(1.0 - (res / math.sqrt(2.0) / min(a, b)) ** 2)) + 1e-4
+            assert cdsm[row, col] == pytest.approx(centres[i, 2] + h, abs=tolerance)
+            assert tdsm[row, col] == pytest.approx(centres[i, 2] - h, abs=1e-4)  # the crown base c·ρ
+    assert float(cdsm.max()) <= float((centres[:, 2] + axes[:, 2]).max()) + 1e-4
+    assert (tdsm[cdsm == 0] == 0).all() and (tdsm <= cdsm).all() and (tdsm[cdsm > 0] > 0).any()
+    # the pixel farthest from every plant (on a coarse sample) lies outside every crown: 0
+    rows, cols = np.meshgrid(np.arange(0, cdsm.shape[0], 8), np.arange(0, cdsm.shape[1], 8), indexing="ij")
+    xy = masks.grid.pixel_to_world_xy(np.column_stack([cols.ravel() + 0.5, rows.ravel() + 0.5]))
+    far = np.argmax(np.min(np.hypot(*(xy[:, None, :] - centres[None, :, :2]).transpose(2, 0, 1)), axis=1))
+    assert np.min(np.hypot(*(xy[far] - centres[:, :2]).T)) > axes[:, :2].max()
+    assert cdsm.ravel()[np.ravel_multi_index((rows.ravel()[far], cols.ravel()[far]), cdsm.shape)] == 0.0
+
+
+def test_inventory_csv_reads_back_with_units_and_a_dbh_from_the_crown(scene: Scene, exported: Path) -> None:
+    table = pd.read_csv(exported / INVENTORY_FILE)
+    assert tuple(table.columns) == COLUMNS and len(table) == len(scene)
+    numeric = [c for c in COLUMNS if c not in ("tree_id", "species", "common_name", "class", "source")]
+    assert all(c.endswith(("_m", "_deg", "_cm", "_kg")) for c in numeric)
+    z = scene.z
+    assert np.allclose(table["crown_width_ew_m"], 2 * z[:, 0], atol=1e-3)  # a: east–west
+    assert np.allclose(table["crown_width_ns_m"], 2 * z[:, 1], atol=1e-3)  # b: north–south
+    assert np.allclose(table["total_height_m"], z[:, 2], atol=1e-3)
+    to_utm = pyproj.Transformer.from_crs(4326, scene.static.site.frame.epsg, always_xy=True)
+    x, y = to_utm.transform(table["lon_deg"].to_numpy(), table["lat_deg"].to_numpy())
+    assert np.allclose(x, table["x_m"], atol=0.01) and np.allclose(y, table["y_m"], atol=0.01)
+    trees = table[table["class"] != "shrub"]
+    assert (trees["dbh_cm"] > 0).all() and table.loc[table["class"] == "shrub", "dbh_cm"].isna().all()
+    assert (table["biomass_kg"] > 0).all()
+    grew = 0
+    for _, group in trees.groupby("species"):
+        ordered = group.assign(d=group["crown_width_ns_m"] + group["crown_width_ew_m"]).sort_values("d")
+        assert (np.diff(ordered["dbh_cm"]) >= 0).all()
+        grew += int((np.diff(ordered["dbh_cm"]) > 0).sum())
+    assert grew > 0
+
+
+def test_the_dbh_table_covers_every_tree_species_with_a_sane_exponent(scene: Scene) -> None:
+    table = dbh_coefficients()
+    lib = scene.static.library
+    trees = {s.name for s in lib.species if s.cls != "shrub"}
+    assert set(table) == trees
+    for k, beta in table.values():
+        assert 0.5 < beta < 2.0 and 0.5 < k < 10.0
+    # a mature Norway maple (crown 14 m across) has a DBH of about half a metre
+    k, beta = table["Acer platanoides"]
+    assert 40 < k * 14.0**beta < 80
+
+
+def test_geopackage_has_plants_and_crowns_in_the_utm_crs(scene: Scene, exported: Path) -> None:
+    layers = dict(pyogrio.list_layers(exported / GPKG_FILE))
+    assert layers == {"plants": "Point", "crowns": "Polygon"}
+    plants = gpd.read_file(exported / GPKG_FILE, layer="plants")
+    crowns = gpd.read_file(exported / GPKG_FILE, layer="crowns")
+    epsg = scene.static.site.frame.epsg
+    assert plants.crs.to_epsg() == epsg and crowns.crs.to_epsg() == epsg
+    assert len(plants) == len(crowns) == len(scene)
+    assert set(COLUMNS) <= set(plants.columns)
+    assert np.allclose(plants.geometry.x, plants["x_m"]) and np.allclose(plants.geometry.y, plants["y_m"])
+    ellipse = math.pi * crowns["crown_width_ns_m"] * crowns["crown_width_ew_m"] / 4
+    inscribed = ELLIPSE_VERTICES / (2 * math.pi) * math.sin(2 * math.pi / ELLIPSE_VERTICES)
+    assert np.allclose(crowns.area, ellipse * inscribed, rtol=1e-3)
+    assert crowns.geometry.contains(plants.geometry).all()
+
+
+def _indices(boundaries: object) -> list[int]:
+    """Every vertex index of nested boundaries."""
+    if isinstance(boundaries, list):
+        return [i for b in boundaries for i in _indices(b)]
+    assert isinstance(boundaries, int)
+    return [boundaries]
+
+
+#: Nesting depth of the boundaries of each geometry type (CityJSON 2.0 §3.2).
+_DEPTH = {"MultiSurface": 3, "Solid": 4, "MultiSolid": 5, "GeometryInstance": 1}
+
+
+def _depth(boundaries: object) -> int:
+    return 1 + _depth(boundaries[0]) if isinstance(boundaries, list) else 0
+
+
+def test_cityjson_follows_the_2_0_rules_and_reads_in_cjio(scene: Scene, exported: Path) -> None:
+    path = exported / CITYJSON_FILE
+    with path.open(encoding="utf-8") as fh:
+        model = CityJSON(file=fh)
+    assert model.get_version() == "2.0" and model.get_epsg() == scene.static.site.frame.epsg
+    doc = model.j
+    assert doc["transform"]["scale"] == [SCALE_M] * 3
+    vertices = np.asarray(doc["vertices"])
+    assert vertices.dtype.kind == "i" and len(np.unique(vertices, axis=0)) == len(vertices)
+    templates = doc["geometry-templates"]
+    n_template_vertices = len(templates["vertices-templates"])
+    types = [o["type"] for o in doc["CityObjects"].values()]
+    assert types.count("SolitaryVegetationObject") == len(scene)
+    assert types.count("LandUse") == 1 and types.count("Building") > 0
+    assert len(templates["templates"]) == len(set(scene.species.tolist()))
+    for template in templates["templates"]:
+        assert template["type"] == "MultiSurface" and isinstance(template["lod"], str)
+        assert max(_indices(template["boundaries"])) < n_template_vertices
+    lib = scene.static.library
+    for obj in doc["CityObjects"].values():
+        for geom in obj["geometry"]:
+            assert _depth(geom["boundaries"]) == _DEPTH[geom["type"]]
+            assert max(_indices(geom["boundaries"])) < len(vertices)
+            if geom["type"] == "GeometryInstance":
+                assert 0 <= geom["template"] < len(templates["templates"])
+                assert len(geom["transformationMatrix"]) == 16
+            else:
+                assert isinstance(geom["lod"], str)
+                rings = [r for s in geom["boundaries"] for r in (s if geom["type"] == "MultiSurface" else [])]
+                assert all(len(r) >= 3 and r[0] != r[-1] for r in rings)
+    # a plant's instance: its template's top scaled by s_z is its height, at its position
+    k = int(np.argmax(scene.z[:, 2]))
+    plant = doc["CityObjects"][f"plant-{k + 1}"]
+    geom = plant["geometry"][0]
+    t = geom["template"]
+    used = sorted(set(scene.species.tolist()))
+    assert used[t] == scene.species[k]
+    assert plant["attributes"]["species"] == lib.species[scene.species[k]].name
+    faces = templates["templates"][t]["boundaries"]
+    top = max(templates["vertices-templates"][i][2] for i in _indices(faces))
+    assert top * geom["transformationMatrix"][10] == pytest.approx(scene.z[k, 2], abs=1e-3)
+    anchor = vertices[geom["boundaries"][0]] * SCALE_M + np.asarray(doc["transform"]["translate"])
+    assert np.allclose(anchor[:2], scene.xy_m[k] + scene.static.site.frame.origin_xy_m, atol=SCALE_M)
+    assert plant["attributes"]["height"] == pytest.approx(scene.z[k, 2], abs=1e-3)
+    trunk = lib.species[scene.species[k]].trunk_diameter_m * scene.scale[k, 0]
+    assert plant["attributes"]["trunkDiameter"] == pytest.approx(trunk, abs=1e-3)
+
+
+def test_cityjson_validates_with_cjio(exported: Path) -> None:
+    """The official validator, where cjio has it (cjvalpy has no wheel for every platform)."""
+    pytest.importorskip("cjvalpy")
+    with (exported / CITYJSON_FILE).open(encoding="utf-8") as fh:
+        assert CityJSON(file=fh).validate()[0]
+
+
+def test_export_command_writes_every_format_of_a_design_run(run: Path, tmp_path: Path) -> None:
+    assert {p.name for p in (run / "exports").iterdir()} == EXPORT_FILES  # design writes them too
+    out = tmp_path / "all"
+    assert main(["export", str(run), "--format", "all", "--out", str(out), "-q"]) == 0
+    assert {p.name for p in out.iterdir()} == EXPORT_FILES | {"manifest.json"}
+    assert json.loads((out / "manifest.json").read_text())["command"] == "export"
+    layout = json.loads((run / "layout.geojson").read_text())
+    table = pd.read_csv(out / INVENTORY_FILE)
+    assert len(table) == len(layout["features"])
+    design = pd.read_csv(run / "exports" / INVENTORY_FILE)
+    assert (table["species"] == design["species"]).all()
+    assert np.allclose(table["total_height_m"], design["total_height_m"], atol=0.01)
+    # one format into the same folder: the previous export run is replaced whole
+    assert main(["export", str(run), "--format", "cdsm", "--out", str(out), "-q"]) == 0
+    assert {p.name for p in out.iterdir()} == {CDSM_FILE, TDSM_FILE, "manifest.json"}
+
+
+def test_every_export_format_is_a_cli_choice() -> None:
+    for name in (*EXPORT_FORMATS, "all"):
+        assert build_parser().parse_args(["export", "run", "--format", name, "--out", "x"]).format == name
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["export", "{tmp}/no-such-run", "--out", "{tmp}/out"],
+        ["export", "{tmp}", "--out", "{tmp}/out"],  # a folder that is not a run
+        ["export", "{tmp}", "--format", "shapefile", "--out", "{tmp}/out"],
+    ],
+)
+def test_export_bad_input_is_one_line_and_exit_2(
+    args: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main([a.format(tmp=tmp_path) for a in args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("greenscapes: error:") and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
