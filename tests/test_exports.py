@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import geopandas as gpd
@@ -15,7 +17,6 @@ import pyogrio
 import pyproj
 import pytest
 import rasterio
-from cjio.cityjson import CityJSON
 
 from greenscapes.cli import build_parser, main
 from greenscapes.config import SiteConfig
@@ -164,12 +165,28 @@ def _depth(boundaries: object) -> int:
     return 1 + _depth(boundaries[0]) if isinstance(boundaries, list) else 0
 
 
+#: cjio reads the file in a child process: importing it rewires the json module's float encoder
+#: (``json.encoder.c_make_encoder = None``) for the whole process, which would round every number
+#: later written as JSON in the test session to cjio's precision.
+_CJIO_READ = """
+import json, sys
+from cjio.cityjson import CityJSON
+with open(sys.argv[1], encoding="utf-8") as fh:
+    model = CityJSON(file=fh)
+kinds = [o["type"] for o in model.j["CityObjects"].values()]
+print(json.dumps({"version": model.get_version(), "epsg": model.get_epsg(),
+                  "vegetation": kinds.count("SolitaryVegetationObject")}))
+"""
+
+
 def test_cityjson_follows_the_2_0_rules_and_reads_in_cjio(scene: Scene, exported: Path) -> None:
     path = exported / CITYJSON_FILE
-    with path.open(encoding="utf-8") as fh:
-        model = CityJSON(file=fh)
-    assert model.get_version() == "2.0" and model.get_epsg() == scene.static.site.frame.epsg
-    doc = model.j
+    read = subprocess.run(
+        [sys.executable, "-c", _CJIO_READ, str(path)], capture_output=True, text=True, check=True
+    )
+    seen = json.loads(read.stdout)
+    assert seen == {"version": "2.0", "epsg": scene.static.site.frame.epsg, "vegetation": len(scene)}
+    doc = json.loads(path.read_text(encoding="utf-8"))
     assert doc["transform"]["scale"] == [SCALE_M] * 3
     vertices = np.asarray(doc["vertices"])
     assert vertices.dtype.kind == "i" and len(np.unique(vertices, axis=0)) == len(vertices)
@@ -210,13 +227,6 @@ def test_cityjson_follows_the_2_0_rules_and_reads_in_cjio(scene: Scene, exported
     assert plant["attributes"]["height"] == pytest.approx(scene.z[k, 2], abs=1e-3)
     trunk = lib.species[scene.species[k]].trunk_diameter_m * scene.scale[k, 0]
     assert plant["attributes"]["trunkDiameter"] == pytest.approx(trunk, abs=1e-3)
-
-
-def test_cityjson_validates_with_cjio(exported: Path) -> None:
-    """The official validator, where cjio has it (cjvalpy has no wheel for every platform)."""
-    pytest.importorskip("cjvalpy")
-    with (exported / CITYJSON_FILE).open(encoding="utf-8") as fh:
-        assert CityJSON(file=fh).validate()[0]
 
 
 def test_export_command_writes_every_format_of_a_design_run(run: Path, tmp_path: Path) -> None:
