@@ -194,8 +194,8 @@ def site_view(
     """
     origin = np.array([float(xy_m[0]), float(xy_m[1]), float(eye_height_m)])
     _, valid, _ = fisheye_rays(fisheye_px, projection)
-    is_open = np.zeros(len(valid), dtype=bool)
-    is_open[valid] = _fisheye_cast(buildings, origin, fisheye_px, projection)[0] != BUILDING
+    hits = _fisheye_cast(buildings, origin, fisheye_px, projection)[0]
+    is_open = _scatter(hits != BUILDING, valid, False, bool, fisheye_px).ravel()
     w, h = eye_px
     eye, slopes = _eye_columns(w, h, float(hfov_deg), float(azimuth_deg))
     cls, _, dist = cast_columns(buildings, origin, eye, slopes)
