@@ -35,37 +35,57 @@ def _feasible(scene: Scene, field: RepairField) -> bool:
     return bool((bad == "").all())
 
 
-def test_theta0_is_the_prior_and_every_size_in_the_box_is_feasible(demo) -> None:
+def test_theta0_is_the_prior_and_every_candidate_is_feasible(demo) -> None:
     loaded, prior, enc = demo
     field = RepairField.from_masks(loaded.masks)
-    assert enc.dimension == 8 * len(prior)
+    assert enc.groups == len(np.unique(prior.cls))
+    assert enc.dimension == 8 * (enc.groups + len(prior))
     t0 = enc.theta0()
-    assert ((t0 >= enc.lower) & (t0 <= enc.upper)).all()
+    assert np.allclose(enc.log_size_units(t0), 0.0, atol=1e-12)
     d = enc.decode(t0)
     same = d.species == prior.species
     # the prior's own species wins at its own mean for most (35 of 40 measured): the prior π_j·N
     # of a broad, frequent species of the class can beat a rare one's at its own mean
     assert same.mean() >= 0.8
     assert np.allclose(d.scale[same], prior.scale[same])
-    # every corner of the size box keeps the repair's rules: all at the upper bound, and mixed
+    assert regularizer(enc, t0) == 0.0
+    # candidates far outside the box, on every size coordinate and the shared blocks: the sizes
+    # stay in the box, so the repair's rules hold and the chosen species carries them
     rng = np.random.default_rng(0)
-    for trial in range(6):
-        t = t0.reshape(-1, 8).copy()
-        up = enc.upper.reshape(-1, 8)[:, :2]
-        lo = enc.lower.reshape(-1, 8)[:, :2]
-        pick = rng.random(up.shape) < (1.0 if trial == 0 else 0.5)
-        t[:, :2] = np.where(pick, up, lo)
-        t[:, 2:] += rng.normal(0, 1.5, t[:, 2:].shape)
-        decoded = enc.decode(t.ravel())
+    lib = prior.static.library
+    for spread in (0.5, 3.0, 10.0):
+        theta = t0 + rng.normal(0, spread, t0.shape)
+        units = enc.log_size_units(theta)
+        assert ((units >= enc.size_lower - 1e-12) & (units <= enc.size_upper + 1e-12)).all()
+        decoded = enc.decode(theta)
         scene = enc.scene(decoded)
         assert _feasible(scene, field)
-        assert ((decoded.scale >= MIN_SCALE) & (decoded.scale <= MAX_SCALE)).all() or enc.scale_violation(
-            decoded
-        ) > 0
+        assert ((decoded.scale >= MIN_SCALE - 1e-9) & (decoded.scale <= MAX_SCALE + 1e-9)).all()
+        assert (lib.class_index[decoded.species] == prior.cls).all()
         # the radius follows θ whatever the species
         radius = 0.5 * (scene.z[:, 0] + scene.z[:, 1])
-        assert np.allclose(radius, enc.radius0_m * np.exp(LOG_UNIT * t[:, 0]))
-    assert regularizer(enc, t0) == 0.0
+        assert np.allclose(radius, enc.radius0_m * np.exp(LOG_UNIT * units[:, 0]))
+
+
+def test_a_shared_block_moves_every_instance_of_its_class(demo) -> None:
+    enc = demo[2]
+    t0 = enc.theta0().reshape(-1, 8)
+    c = int(np.argmax(np.bincount(enc.group)))  # the most frequent class
+    t = t0.copy()
+    t[c, 0] -= 0.5  # every crown of the class 0.5 units (×0.88) smaller, where its box allows
+    units = enc.log_size_units(t.ravel())[:, 0]
+    member = enc.group == c
+    assert np.all(units[~member] == 0.0)
+    assert np.all(units[member & (enc.size_lower[:, 0] < 0.0)] < 0.0)
+    assert np.all(units[member] >= enc.size_lower[member, 0])
+    inside = member & (enc.size_lower[:, 0] < -1.0)  # far from the bound: the identity
+    assert inside.any() and np.allclose(units[inside], -0.5)
+    # far beyond the box every instance rests at its bound, and the regulariser keeps growing
+    near = regularizer(enc, t.ravel())
+    t[c, 0] -= 20.0
+    units = enc.log_size_units(t.ravel())[:, 0]
+    assert np.array_equal(units[member], enc.size_lower[member, 0])
+    assert regularizer(enc, t.ravel()) > near
 
 
 def test_standing_trees_are_not_refined_and_bound_the_new_ones() -> None:
@@ -76,7 +96,7 @@ def test_standing_trees_are_not_refined_and_bound_the_new_ones() -> None:
     enc = Encoding.of(prior, field)
     assert len(enc.index) == int((~prior.existing).sum())
     t = enc.theta0().reshape(-1, 8)
-    t[:, 0] = enc.upper.reshape(-1, 8)[:, 0]
+    t[enc.groups :, 0] = enc.size_upper[:, 0]  # every new crown at its largest
     scene = enc.scene(enc.decode(t.ravel()))
     assert np.array_equal(scene.species[prior.existing], prior.species[prior.existing])
     assert np.array_equal(scene.scale[prior.existing], prior.scale[prior.existing])

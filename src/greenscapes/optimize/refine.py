@@ -1,22 +1,24 @@
-"""CMA-ES refinement of a repaired prior (pycma, ask/tell), keeping the best feasible candidate.
+"""CMA-ES refinement of a repaired prior (pycma, ask/tell), keeping the best candidate.
 
 Per generation: λ candidates θ are drawn (``ask``), decoded (:class:`~.encoding.Encoding`: the
-species prior substitutes species, the sizes follow θ within their feasibility bounds), scored in
-a batch by the caller's ``evaluate`` (an executor: serial, processes or Dask), and their costs
+species prior substitutes species, the sizes follow θ clamped to their feasibility box, so every
+candidate is feasible), scored in a batch by the caller's ``evaluate`` (an executor: serial,
+processes or Dask), and their costs
 
-    E(θ) = Σ_i w_i·term_i + w_reg·reg + P·v(θ),   reg = mean_i (ln r_i/r⁰_i)² + (ln h_i/h⁰_i)²,
+    E(θ) = Σ_i w_i·term_i + w_reg·reg,   reg = mean_i (ln r_i/r⁰_i)² + (ln h_i/h⁰_i)²
 
-handed back (``tell``), with v the scale violation of a substitution (:meth:`Encoding.scale_violation`,
-0 when feasible) and P = :attr:`RefineConfig.penalty`. A cost that is NaN or infinite (a metric
-that could not be computed) becomes the generation's worst finite cost plus P, so CMA-ES never sees
-it. The best *feasible* candidate over all generations is returned; the prior itself is the first
-best, so refinement never ends worse than it started.
+(:func:`regularizer`, taken before the clamp) handed back (``tell``). A cost that is NaN or
+infinite (a metric that could not be computed) becomes the generation's worst finite cost plus
+P = :attr:`RefineConfig.penalty`, so CMA-ES never sees it, and such a candidate is never kept. The
+best candidate over all generations is returned; the prior itself is the first best, so
+refinement never ends worse than it started.
 
 pycma is used with its files, console output and signals off, its own random numbers replaced by a
 seeded :class:`numpy.random.Generator` (``randn`` option; ``seed`` = NaN leaves NumPy's global state
 alone), the population λ = max(4, ⌊4 + 3 ln n⌋) (its default) and, for n above
 :attr:`RefineConfig.diagonal_above`, the diagonal (linear-memory) covariance (``CMA_diagonal``),
-since the full covariance update costs about 0.1 s per generation at n = 2000.
+since the full covariance update costs about 0.1 s per generation at n = 2000. The bounds are the
+encoding's (a sum θ_i + g_c is bounded, not a coordinate), so pycma runs unbounded.
 """
 
 from __future__ import annotations
@@ -51,7 +53,8 @@ class RefineConfig:
     diagonal_above
         Search dimensions n above which the covariance is diagonal.
     penalty
-        P, the cost of one unit of scale violation (and the step above the worst finite cost).
+        P, the step above the generation's worst finite cost given to a candidate whose cost is not
+        finite.
     """
 
     generations: int = 100
@@ -82,7 +85,7 @@ class NormalSource:
 
 @dataclass
 class Best:
-    """The best feasible candidate so far: θ, decoded instances, cost, metrics, terms."""
+    """The best candidate so far: θ, decoded instances, cost, metrics, terms."""
 
     theta: np.ndarray
     decoded: Decoded
@@ -94,18 +97,21 @@ class Best:
 
 @dataclass
 class Search:
-    """Everything a checkpoint holds: the optimiser, the generation reached, the best feasible
-    candidate and the history rows."""
+    """Everything a checkpoint holds: the optimiser, the generation reached, the best candidate,
+    the history rows and the trajectory: per generation (the prior first) the z′ (m, 6) of the
+    search distribution's mean, float32."""
 
     es: Any
     generation: int
     best: Best
     history: list[dict[str, Any]] = field(default_factory=list)
+    trajectory: list[np.ndarray] = field(default_factory=list)
 
 
 def regularizer(encoding: Encoding, theta: np.ndarray) -> float:
-    """reg = mean_i (ln r_i/r⁰_i)² + (ln h_i/h⁰_i)² of a candidate (0 at the prior)."""
-    t = np.asarray(theta, dtype=float).reshape(len(encoding.index), -1)[:, :2] * LOG_UNIT
+    """reg = mean_i (λρ_i)² + (λη_i)² of a candidate, the size coordinates before their clamp:
+    mean_i (ln r_i/r⁰_i)² + (ln h_i/h⁰_i)² inside the box (0 at the prior), growing on beyond it."""
+    t = encoding.effective(theta)[:, :2] * LOG_UNIT
     return float(np.mean(np.sum(t * t, axis=1))) if len(t) else 0.0
 
 
@@ -117,7 +123,6 @@ def start(
     options: dict[str, Any] = {
         "seed": math.nan,
         "randn": NormalSource(config.seed),
-        "bounds": [encoding.lower.tolist(), encoding.upper.tolist()],
         "verbose": -9,
         "verb_log": 0,
         "verb_disp": 0,
@@ -132,15 +137,13 @@ def start(
     }
     if config.popsize is not None:
         options["popsize"] = config.popsize
-    theta0 = np.clip(encoding.theta0(), encoding.lower, encoding.upper)
+    theta0 = encoding.theta0()
     es = cma.CMAEvolutionStrategy(theta0, config.sigma0, options)
-    u0 = theta0.reshape(len(encoding.index), -1)[:, 2:]
-    index = encoding.index
-    prior_decoded = Decoded(encoding.prior.species[index].copy(), encoding.prior.scale[index].copy(),
-                            encoding.class_mu + encoding.class_sigma * u0)  # fmt: skip
     cost = objective.cost(prior_metrics, 0.0)
-    best = Best(theta0, prior_decoded, cost, dict(prior_metrics), objective.term_values(prior_metrics), 0)
-    return Search(es, 0, best)
+    best = Best(
+        theta0, encoding.prior_decoded(), cost, dict(prior_metrics), objective.term_values(prior_metrics), 0
+    )
+    return Search(es, 0, best, trajectory=[encoding.z_prime(theta0).astype(np.float32)])
 
 
 def step(
@@ -150,25 +153,23 @@ def step(
     evaluate: Callable[[Sequence[Decoded]], list[dict[str, float | None]]],
     config: RefineConfig,
 ) -> dict[str, Any]:
-    """One generation: ask, decode, evaluate, tell, keep the best feasible; returns its history row."""
+    """One generation: ask, decode, evaluate, tell, keep the best; returns its history row."""
     t0 = time.perf_counter()
     es = search.es
     thetas = [np.asarray(x, dtype=float) for x in es.ask()]
     decoded = [encoding.decode(x) for x in thetas]
     metrics = evaluate(decoded)
-    violation = np.array([encoding.scale_violation(d) for d in decoded])
     costs = np.array(
         [objective.cost(m, regularizer(encoding, x)) for m, x in zip(metrics, thetas, strict=True)]
     )
     finite = np.isfinite(costs)
-    penalised = costs + config.penalty * violation
-    worst = float(penalised[finite].max()) if finite.any() else 0.0
-    penalised[~finite] = worst + config.penalty
-    es.tell(thetas, penalised.tolist())
+    told = costs.copy()
+    told[~finite] = (float(costs[finite].max()) if finite.any() else 0.0) + config.penalty
+    es.tell(thetas, told.tolist())
     search.generation += 1
-    feasible = finite & (violation == 0.0)
-    if feasible.any():
-        k = int(np.flatnonzero(feasible)[np.argmin(costs[feasible])])
+    search.trajectory.append(encoding.z_prime(es.mean).astype(np.float32))
+    if finite.any():
+        k = int(np.flatnonzero(finite)[np.argmin(costs[finite])])
         if costs[k] < search.best.cost:
             search.best = Best(thetas[k], decoded[k], float(costs[k]), dict(metrics[k]),
                                objective.term_values(metrics[k]), search.generation)  # fmt: skip
@@ -179,7 +180,7 @@ def step(
         "mean_cost": float(np.mean(costs[finite])) if finite.any() else math.nan,
         **{f"term_{k}": v for k, v in search.best.terms.items()},
         "substitutions": int(np.count_nonzero(search.best.decoded.species != prior_species)),
-        "feasible": int(feasible.sum()),
+        "feasible": int(finite.sum()),
         "candidates": len(thetas),
         "wall_s": time.perf_counter() - t0,
     }

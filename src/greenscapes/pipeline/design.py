@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from greenscapes.config import SiteConfig
 from greenscapes.errors import ConfigError, InputError
 from greenscapes.export.outdir import check_output_dir, staged_output, write_json
@@ -204,6 +206,8 @@ def run_design(
         shutil.move(stage / "layout.geojson", stage / "layout_prior.geojson")
         write_feature_collection(stage / "layout.geojson", layout_features(refined), {BINDING_KEY: binding})
         write_scene_glb(refined, stage / "scene.glb")
+        write_scene_glb(prior, stage / "scene_prior.glb")
+        _write_trajectory(stage / "trajectory.npz", search, encoding, refined)
         write_exports(refined, stage / "exports")
         for name, scene, result in (("prior", prior, prior_result), ("refined", refined, refined_result)):
             (stage / name).mkdir()
@@ -218,6 +222,26 @@ def run_design(
         write_json(stage / "manifest.json", manifest)
     shutil.rmtree(checkpoint, ignore_errors=True)
     return record
+
+
+def _write_trajectory(path: Path, search: Any, encoding: Any, refined: Any) -> None:
+    """trajectory.npz: the search's path in attribute space and the species kernels it moves
+    between (the method paper's Fig. 8). Arrays: ``z_prime`` (G + 1, m, 6) float32, the z′ of
+    the search distribution's mean per generation (the prior first); ``cls``, ``species_prior``,
+    ``species_refined`` (m,) of the refined instances; ``species_mu``, ``species_sigma`` (J, 6), the
+    kernels' means and standard deviations (Σ_j = diag σ_j²); ``species_weight``, ``species_class``
+    (J,); ``species_name`` (J,) scientific names; ``attributes`` the six z names."""
+    lib = encoding.prior.static.library
+    index = encoding.index
+    z = np.stack(search.trajectory) if search.trajectory else np.zeros((0, len(index), 6), np.float32)
+    with path.open("wb") as fh:
+        np.savez_compressed(
+            fh, z_prime=z, cls=encoding.prior.cls[index], species_prior=encoding.prior.species[index],
+            species_refined=refined.species[index], species_mu=lib.mu, species_sigma=lib.sigma,
+            species_weight=lib.weight, species_class=lib.class_index,
+            species_name=np.array([sp.name for sp in lib.species]),
+            attributes=np.array(["a", "b", "c", "k_shade", "k_bio", "k_ac"]),
+        )  # fmt: skip
 
 
 def _summary(
