@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from greenscapes.cli import main
@@ -54,7 +55,13 @@ def test_outputs(serial: Path) -> None:
         "refined",
         "site_map.png",
         "proposal.png",
+        "report.html",
+        "scene_prior.glb",
+        "trajectory.npz",
     } <= names
+    with np.load(serial / "trajectory.npz") as t:  # the prior, then one mean per generation
+        assert t["z_prime"].shape == (4, len(t["cls"]), 6)
+        assert np.allclose(t["z_prime"][0], t["species_mu"][t["species_prior"]], atol=1e-5)
     record = json.loads((serial / "metrics.json").read_text())
     assert record["objective"]["name"] == "targets" and record["generations"] == 3
     for key in ("prior", "refined"):

@@ -290,6 +290,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="what to write (default: %(default)s)",
     )
     export.add_argument("--out", type=Path, required=True, help="output folder")
+    report = sub.add_parser(
+        "report",
+        parents=[common],
+        help="rebuild a design run's report.html: one offline page with the plans, metrics, figures, 3D view",
+    )
+    report.add_argument("run_dir", type=Path, help="the output folder of 'greenscapes design'")
+    report.add_argument("--out", type=Path, help="the page's file (default: RUN_DIR/report.html)")
+    report.add_argument(
+        "--overwrite", action="store_true", help="replace an --out file that is not a greenscapes report"
+    )
 
     sub.add_parser("styles", parents=[common], help="list the style templates")
     sub.add_parser("presets", parents=[common], help="list the objective presets of 'design'")
@@ -466,6 +476,13 @@ def _run(args: argparse.Namespace) -> int:
         written = run_export(args.run_dir, formats, args.out, args.overwrite, progress)
         if not args.quiet:
             print(f"wrote {args.out}: {', '.join(written)}")
+        return 0
+    if args.command == "report":
+        from greenscapes.pipeline.report import run_report
+
+        path = run_report(args.run_dir, args.out, args.overwrite, progress)
+        if not args.quiet:
+            print(f"wrote {path}")
         return 0
     if args.command == "styles":
         from greenscapes.layout.styles import load_styles

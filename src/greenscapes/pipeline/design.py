@@ -5,9 +5,10 @@ inventory refines the standing trees instead, positions fixed, as the method's p
 real park; ``--prior random`` places the style's class counts uniformly on the planting mask and
 repairs them, the paper's random initialisation). The prior is scored with every surrogate, refined
 by :mod:`greenscapes.optimize.refine` on the chosen executor, and the best feasible layout is
-written beside it. After every generation the search is checkpointed into a hidden folder beside
-``--out`` (``.NAME.checkpoint/``, written atomically); ``--resume DIR`` continues a killed run from
-it and ends with exactly the files of an uninterrupted run; the checkpoint is removed once the run's
+written beside it, with the report page (:func:`greenscapes.report.page.write_report`). After
+every generation the search is checkpointed into a hidden folder beside ``--out``
+(``.NAME.checkpoint/``, written atomically); ``--resume DIR`` continues a killed run from it and
+ends with exactly the files of an uninterrupted run; the checkpoint is removed once the run's
 folder is written. The executor and the worker count change where candidates are scored, never
 their numbers, so they are not recorded: every executor writes the same files, byte for byte,
 except the ``wall_s`` column of history.csv (a measurement).
@@ -139,6 +140,7 @@ def run_design(
     from greenscapes.pipeline.export import write_exports
     from greenscapes.report.convergence import convergence_picture
     from greenscapes.report.evaluate_pictures import evaluate_pictures
+    from greenscapes.report.page import write_report
 
     if resume is not None and resume.absolute() != out_dir.absolute():
         raise ConfigError(f"--resume {resume} must name the run's --out folder ({out_dir})")
@@ -220,6 +222,7 @@ def run_design(
                               "seed": request.refine.seed, "popsize": record["population"],
                               "dimension": encoding.dimension}  # fmt: skip
         write_json(stage / "manifest.json", manifest)
+        write_report(stage)
     shutil.rmtree(checkpoint, ignore_errors=True)
     return record
 
