@@ -266,3 +266,27 @@ def test_export_bad_input_is_one_line_and_exit_2(
     err = capsys.readouterr().err
     assert err.startswith("greenscapes: error:") and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_the_mapped_trees_of_a_real_park_export_with_their_tagged_species(tmp_path: Path) -> None:
+    """``--prior existing`` on Kaisaniemen puisto: its 183 standing trees, the two tagged
+    ``genus=Betula`` (``species=Pendula``, a mistagged epithet) as the library's Betula pendula at
+    their mapped positions, in the inventory and the GeoPackage."""
+    from greenscapes.pipeline.propose import ProposeRequest, make_proposals
+    from tests.paths import OSM_DIR
+
+    made = make_proposals(OSM_DIR / "helsinki_center.osm.pbf", "relation/6627217",
+                          ProposeRequest(prompt="", prior="existing"), SiteConfig())  # fmt: skip
+    scene = made.built[0].scene
+    write_exports(scene, tmp_path, ("inventory", "gpkg"))
+    table = pd.read_csv(tmp_path / INVENTORY_FILE)
+    assert len(table) == 183 and (table["source"] == "existing").all()
+    ox, oy = scene.static.site.frame.origin_xy_m
+    tagged = [t for t in made.loaded.site.trees if t.genus == "Betula"]
+    assert len(tagged) == 2
+    for tree in tagged:
+        at = np.hypot(table["x_m"] - (tree.x_m + ox), table["y_m"] - (tree.y_m + oy)) < 0.01
+        assert at.sum() == 1
+        assert table.loc[at, "species"].item() == "Betula pendula"
+    points = gpd.read_file(tmp_path / GPKG_FILE, layer="plants")
+    assert (points["species"] == "Betula pendula").sum() >= 2
