@@ -185,7 +185,7 @@ def _bad_metrics(folder: Path, text: str) -> Path:
         (lambda d: d / "nothing", "no such run folder"),
         (lambda d: (d / "file.txt").write_text("x") and d / "file.txt", "no such run folder"),
         (lambda d: (d / "empty").mkdir() or d / "empty", "has no metrics.json"),
-        (lambda d: _bad_metrics(d / "broken", '{"prior": '), "metrics.json: broken JSON"),
+        (lambda d: _bad_metrics(d / "broken", '{"prior": '), "metrics.json: invalid JSON"),
         (lambda d: _bad_metrics(d / "other", '{"prior": {}}'), "metrics.json: not a design run's metrics"),
         (lambda d: _bad_metrics(d / "list", "[1, 2]"), "metrics.json: not a design run's metrics"),
     ],
@@ -208,7 +208,7 @@ def test_a_broken_record_beside_metrics_names_its_file(run: Path, tmp_path: Path
     (folder / "manifest.json").write_text("{not json")
     assert main(["report", str(folder)]) == 2
     err = capsys.readouterr().err
-    assert len(err.strip().splitlines()) == 1 and f"{folder / 'manifest.json'}: broken JSON" in err, err
+    assert len(err.strip().splitlines()) == 1 and f"{folder / 'manifest.json'}: invalid JSON" in err, err
     assert sorted(p.name for p in folder.iterdir()) == ["manifest.json", "metrics.json"]
 
 

@@ -11,18 +11,18 @@ g_c that add to every instance of the class:
 with r the mean crown radius (a + b)/2 [m], h the height c [m], r⁰, h⁰ the prior's, λ =
 :data:`LOG_UNIT` (one unit ≈ a size ×1.28), z′ the attribute proposal in units of its class's
 spread (μ_c, σ_c the mean and standard deviation of the class's species means: one unit moves z′
-by one species-to-species spread), and B_i the clamp onto the instance's size box
-[ℓ_i, υ_i]. The shared g_c are the common mode: a refinement on hundreds of plants that must make
-every crown of a class smaller (a site already over its acoustic or biomass target) moves one
-coordinate per class, where a per-instance encoding must walk √m times as far in θ (measured on
-Kaisaniemen puisto, 364 refined plants, seed 4, 30 generations of the targets preset: cost
-62.6 → 12.1 with the shared blocks, → 30.7 without). A shared step pushes the instances already at a bound
-onto a plateau of their own size, not back (a reflecting transformation would undo the common
-mode there); the refiner's regulariser is taken on the unclamped (ρ_i, η_i), so the search
-distribution is drawn back towards the box instead of drifting on the plateau. Decoding: the species j* =
-:func:`~greenscapes.plants.prior.assign` (z′, class) among the species of the class that carry the
-candidate's sizes, z⁰ = μ_j*, and the scale multipliers s_xy = r / ((a_j* + b_j*)/2),
-s_z = h / c_j*, so that the sizes do not jump when the species changes.
+by one species-to-species spread), and B_i the clamp onto the instance's size box [ℓ_i, υ_i]. The
+shared g_c are the common mode: a refinement on hundreds of plants that must make every crown of a
+class smaller (a site already over its acoustic or biomass target) moves one coordinate per class,
+where a per-instance encoding must walk √m times as far in θ (measured on Kaisaniemen puisto, 364
+refined plants, seed 4, 100 generations of the targets preset, with ``benchmarks/bench_refine.py``:
+cost 62.6 → 11.0 with the shared blocks, → 18.2 without). A shared step pushes the instances
+already at a bound onto a plateau of their own size, not back (a reflecting transformation would
+undo the common mode there); the refiner's regulariser is taken on the unclamped (ρ_i, η_i), so the
+search distribution is drawn back towards the box instead of drifting on the plateau. Decoding: the
+species j* = :func:`~greenscapes.plants.prior.assign` (z′, class) among the species of the class
+that carry the candidate's sizes, z⁰ = μ_j*, and the scale multipliers
+s_xy = r / ((a_j* + b_j*)/2), s_z = h / c_j*, so that the sizes do not jump when the species changes.
 
 Bounds (the encoding's box, known to the search through B_i and the regulariser; the scene never
 clips a size the search did not choose): per instance the radius lies

@@ -21,7 +21,7 @@ from shapely.geometry.base import BaseGeometry
 
 from greenscapes.errors import InputError
 from greenscapes.geo import LocalFrame
-from greenscapes.report.run_folder import read_json
+from greenscapes.site.geojson import load_json
 
 #: The properties every plant of a greenscapes layout has.
 _PLANT_KEYS = ("class", "species", "crown_radius_a_m", "crown_radius_b_m")
@@ -51,7 +51,7 @@ class Plants:
 
 
 def _features(path: Path) -> list[dict[str, Any]]:
-    record = read_json(path)
+    record = load_json(path)
     features = record.get("features") if isinstance(record, dict) else None
     if not isinstance(features, list):
         raise InputError(f"{path}: not a GeoJSON FeatureCollection")

@@ -7,12 +7,12 @@ being staged), and the report then says so where the file would have been shown.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from greenscapes.errors import InputError
+from greenscapes.site.geojson import load_json
 
 #: The record every design run writes, and the keys the report reads from it.
 METRICS_FILE = "metrics.json"
@@ -20,32 +20,11 @@ _METRICS_KEYS = ("objective", "prior", "refined")
 _SUMMARY_KEYS = ("metrics", "cost")
 
 
-def read_json(path: Path) -> Any:
-    """The JSON value of ``path``.
-
-    Raises
-    ------
-    InputError
-        The file cannot be read or is not JSON (the message names the file and the problem).
-    """
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"{path}: cannot be read ({exc.strerror or type(exc).__name__})") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not UTF-8 text") from None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        where = f"line {exc.lineno}, column {exc.colno}"
-        raise InputError(f"{path}: broken JSON ({exc.msg} at {where})") from None
-
-
 def _optional_record(path: Path) -> dict[str, Any]:
     """The JSON object of ``path``, or ``{}`` when the file is missing."""
     if not path.is_file():
         return {}
-    value = read_json(path)
+    value = load_json(path)
     if not isinstance(value, dict):
         raise InputError(f"{path}: expected a JSON object, got {type(value).__name__}")
     return value
@@ -101,7 +80,7 @@ def read_run(run_dir: Path) -> RunFolder:
     metrics_path = run_dir / METRICS_FILE
     if not metrics_path.is_file():
         raise InputError(f"{run_dir}: has no {METRICS_FILE}; expected a 'greenscapes design' run folder")
-    metrics = read_json(metrics_path)
+    metrics = load_json(metrics_path)
     if not isinstance(metrics, dict) or any(not isinstance(metrics.get(k), dict) for k in _METRICS_KEYS):
         raise InputError(f"{metrics_path}: not a design run's metrics (needs {', '.join(_METRICS_KEYS)})")
     for key in ("prior", "refined"):
