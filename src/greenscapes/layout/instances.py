@@ -3,6 +3,15 @@
 Pixel coordinates are continuous (u, v) = (column, row) on the site grid: pixel (col, row) covers
 u ∈ [col, col + 1), v ∈ [row, row + 1), so its centre is (col + 0.5, row + 0.5). World positions
 come from T⁻¹ (:meth:`greenscapes.geo.Grid.pixel_to_world_xy`).
+
+A proposal is a plan, and a plan draws each crown as a symbol smaller than the crown:
+ρ = q·r with q = :data:`PLAN_SYMBOL_SCALE` (planting plans draw crowns at their spread some ten to
+fifteen years after planting, about 0.7–0.8 of the mature spread, so that a clump or a pleached
+row stays legible). ``radius_px`` is the symbol's radius ρ; :meth:`Instances.radius_m` is the
+crown's, ρ/q. With q = 0.8 the symbols of crowns that overlap at the repair's tree-tree limit
+(centres 0.6 of their radii sum apart, :data:`~greenscapes.layout.repair.DEFAULT_SPACING_FACTOR`)
+stand 0.75 of the symbols' radii sum apart, which extraction still splits
+(:data:`~greenscapes.layout.placement.MIN_SYMBOL_TOUCH`).
 """
 
 from __future__ import annotations
@@ -13,6 +22,9 @@ import numpy as np
 
 from greenscapes.geo import Grid
 from greenscapes.plants.species import PLANT_CLASSES
+
+#: q, a plan symbol's radius over its crown's (module docstring).
+PLAN_SYMBOL_SCALE = 0.8
 
 
 @dataclass(frozen=True)
@@ -26,7 +38,7 @@ class Instances:
     uv_px
         (n, 2) crown centres (u, v) [px].
     radius_px
-        (n,) crown radius, the size proxy [px].
+        (n,) the plan symbol's radius ρ = q·r [px], the size proxy.
     """
 
     cls: np.ndarray
@@ -72,5 +84,5 @@ class Instances:
         return grid.pixel_to_world_xy(self.uv_px)
 
     def radius_m(self, grid: Grid) -> np.ndarray:
-        """(n,) crown radii [m]."""
-        return self.radius_px * grid.resolution_m
+        """(n,) crown radii r = ρ/q [m]."""
+        return self.radius_px * grid.resolution_m / PLAN_SYMBOL_SCALE

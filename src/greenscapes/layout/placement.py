@@ -4,12 +4,14 @@ A candidate i (class, centre, crown radius r_i) is accepted when
 
 - its centre is on the planting mask, its footprint (the repair's φ·r, :data:`FOOTPRINT_FACTOR`)
   clear of obstacles (:attr:`~greenscapes.layout.context.SiteContext.clear_m`), at least
-  ``min_editable`` of its crown disc lies on
-  editable grass reachable from the trunk, and at most ``max_beyond`` on grass beyond a path or
-  another non-editable strip (the proposer paints grass only, and a crown in plan is one piece);
+  ``min_editable`` of its plan symbol (the disc painted for it, q·r:
+  :data:`~greenscapes.layout.instances.PLAN_SYMBOL_SCALE`) lies on editable grass reachable from
+  the trunk, and at most ``max_beyond`` on grass beyond a path or another non-editable strip (the
+  proposer paints grass only, and a symbol in plan is one piece; the crown may overhang a path);
 - it keeps clear of every accepted instance j: ‖x_i − x_j‖ ≥ f·(r_i + r_j), where f is the
-  candidate's ``touch`` factor for instances of the same class and group (clumps, rows and
-  hedges whose crowns touch: :data:`MIN_TOUCH` ≤ f < 1), and ‖x_i − x_j‖ ≥ f_b·(r_i + r_j) + c
+  candidate's ``touch`` factor for instances of the same group and class, large and small trees
+  counting as one (clumps of mixed trees, rows and hedges whose crowns touch: :data:`MIN_TOUCH`
+  ≤ f < 1), and ‖x_i − x_j‖ ≥ f_b·(r_i + r_j) + c
   otherwise, f_b the layer's ``between`` factor (default 1: crowns of different groups do not
   overlap; below 1 for a closed canopy, as in a woodland, down to :data:`MIN_TOUCH`) and c its extra
   ``clearance_m`` (default 0);
@@ -29,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from greenscapes.layout.context import SiteContext
-from greenscapes.layout.instances import Instances
+from greenscapes.layout.instances import PLAN_SYMBOL_SCALE, Instances
 from greenscapes.layout.repair import RepairConfig
 from greenscapes.plants.species import PLANT_CLASSES
 
@@ -37,12 +39,15 @@ from greenscapes.plants.species import PLANT_CLASSES
 MIN_EDITABLE_FRACTION = 0.8
 #: Largest fraction of a crown disc that may lie on grass beyond a non-editable strip.
 MAX_BEYOND_FRACTION = 0.05
-#: Smallest ``touch`` factor: painted crowns overlap by at most a quarter of their radii sum, so
-#: that the plan still shows each crown and extraction can split them (centre distance ≥ 1.5 r for
-#: equal crowns; at 0.6, extraction found 37 of 51 large trees of a woodland). The repair allows
-#: closer trees (:data:`~greenscapes.layout.repair.DEFAULT_SPACING_FACTOR`), which the refinement
-#: may grow into.
-MIN_TOUCH = 0.75
+#: Smallest centre distance of two painted symbols over their radii sum: symbols overlap by at
+#: most a quarter of it, so that the plan still shows each one and extraction can split them
+#: (centre distance ≥ 1.5 ρ for equal symbols; at 0.6, extraction found 37 of 51 large trees of a
+#: woodland).
+MIN_SYMBOL_TOUCH = 0.75
+#: Smallest ``touch`` factor of the crowns: the symbols' limit on crowns drawn at q of their radius
+#: (:data:`~greenscapes.layout.instances.PLAN_SYMBOL_SCALE`), 0.75·0.8 = 0.6, the repair's
+#: tree-tree spacing (:data:`~greenscapes.layout.repair.DEFAULT_SPACING_FACTOR`).
+MIN_TOUCH = MIN_SYMBOL_TOUCH * PLAN_SYMBOL_SCALE
 SHRUB = PLANT_CLASSES.index("shrub")
 #: φ of the repair's footprint rule: the placer keeps the footprint φ·r clear of obstacles too.
 FOOTPRINT_FACTOR = RepairConfig().footprint_factor
@@ -83,7 +88,7 @@ class Placer:
         """(n,) the site rules for candidates (planting centre, crown on grass, open areas)."""
         ok = self.ctx.plantable(xy_m) & (self.ctx.clear_at(xy_m) >= FOOTPRINT_FACTOR * radius_m)
         if ok.any():
-            reach, beyond = self.ctx.crown_on_grass(xy_m[ok], radius_m[ok])
+            reach, beyond = self.ctx.crown_on_grass(xy_m[ok], PLAN_SYMBOL_SCALE * radius_m[ok])
             ok[ok] = (reach >= self.min_editable) & (beyond <= self.max_beyond)
         for ox, oy, orad in self.open_areas:
             ok &= np.hypot(xy_m[:, 0] - ox, xy_m[:, 1] - oy) >= orad + radius_m
@@ -100,7 +105,8 @@ class Placer:
         for dx in range(-reach, reach + 1):
             for dy in range(-reach, reach + 1):
                 for j in self._cells.get((cx + dx, cy + dy), ()):
-                    same = self.cls[j] == cls and self.group[j] == group
+                    kin = self.cls[j] == cls or (self.cls[j] != SHRUB and cls != SHRUB)
+                    same = kin and self.group[j] == group
                     standing = self.group[j] == -1
                     f = touch if same else (1.0 if standing else between)
                     need = f * (r + self.radius[j]) + (0.0 if same else clearance_m)
@@ -241,5 +247,5 @@ class Placer:
         return Instances(
             cls=np.array(self.cls[k:], dtype=np.int64),
             uv_px=self.ctx.grid.world_to_pixel(xy),
-            radius_px=np.array(self.radius[k:]) / self.ctx.grid.resolution_m,
+            radius_px=PLAN_SYMBOL_SCALE * np.array(self.radius[k:]) / self.ctx.grid.resolution_m,
         )

@@ -18,6 +18,7 @@ import numpy as np
 import shapely
 
 from greenscapes.layout.context import SiteContext, straight_runs
+from greenscapes.layout.instances import PLAN_SYMBOL_SCALE
 from greenscapes.plants.species import PLANT_CLASSES
 
 Params = Mapping[str, Any]
@@ -330,17 +331,19 @@ def _by_lawn_edge(env: Env, pts: np.ndarray, spread_m: float) -> np.ndarray:
 
 
 def _grown_clump(
-    env: Env, centre: np.ndarray, radius: np.ndarray, touch: float, on_grass: float, tries: int = 12
+    env: Env, centre: np.ndarray, radius: np.ndarray, touch: float, on_grass: float, tries: int = 48
 ) -> np.ndarray:
     """(k, 2) centres of a compact clump of crowns of the given radii grown from ``centre``: each next
     crown touches a random earlier one, at a centre distance of ``touch``·(1 … 1.15)·(r_i + r_j) in a
     random direction; of ``tries`` such spots the first that is plantable, has at least ``on_grass``
-    of its crown on grass reachable from its trunk and keeps ``touch``·(r_i + r_j) from every other
+    of its plan symbol (q·r, :data:`~greenscapes.layout.instances.PLAN_SYMBOL_SCALE`) on grass
+    reachable from its trunk and keeps ``touch``·(r_i + r_j) from every other
     member is taken, so that a clump grows along the lawn it stands on. A crown that finds none is
     left out (NaN), as is the whole clump when its centre is not such a spot."""
     pts = np.full((len(radius), 2), np.nan)
     first = centre[None]
-    if not (env.ctx.plantable(first)[0] and env.ctx.crown_on_grass(first, radius[:1])[0][0] >= on_grass):
+    symbol = PLAN_SYMBOL_SCALE * radius
+    if not (env.ctx.plantable(first)[0] and env.ctx.crown_on_grass(first, symbol[:1])[0][0] >= on_grass):
         return pts
     pts[0] = centre
     for i in range(1, len(radius)):
@@ -352,7 +355,7 @@ def _grown_clump(
         gap = np.hypot(spots[:, None, 0] - pts[placed, 0], spots[:, None, 1] - pts[placed, 1])
         ok = np.all(gap >= touch * (radius[placed] + radius[i]) - 1e-9, axis=1) & env.ctx.plantable(spots)
         if ok.any():
-            ok[ok] = env.ctx.crown_on_grass(spots[ok], np.full(ok.sum(), radius[i]))[0] >= on_grass
+            ok[ok] = env.ctx.crown_on_grass(spots[ok], np.full(ok.sum(), symbol[i]))[0] >= on_grass
         if ok.any():
             pts[i] = spots[int(np.argmax(ok))]
     return pts
@@ -361,10 +364,15 @@ def _grown_clump(
 def clumps(env: Env, p: Params) -> Candidates:
     """Compact clumps of ``sizes`` trees with touching crowns (:func:`_grown_clump`), shrubs on their
     edges; with ``lawn_edge_m``, the clumps at the edges of the open lawns are tried first
-    (:func:`_by_lawn_edge`)."""
+    (:func:`_by_lawn_edge`); with ``band_m`` = [inner, outer], only centres that far inside the lot
+    boundary [m] are tried (a boundary belt made of clumps)."""
     n = _count(env, p)
     touch = float(p.get("touch", 0.8))
     centres = env.ctx.sample_planting(env.rng, n * 3)
+    if "band_m" in p:
+        inner, outer = (float(v) for v in p["band_m"])
+        depth = shapely.distance(shapely.boundary(env.ctx.lot), shapely.points(centres))
+        centres = centres[(depth >= inner) & (depth <= outer)]
     if "lawn_edge_m" in p:
         centres = _by_lawn_edge(env, centres, float(p["lawn_edge_m"]))
     sizes = env.rng.choice(
