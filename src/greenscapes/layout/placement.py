@@ -48,6 +48,10 @@ MIN_SYMBOL_TOUCH = 0.75
 #: (:data:`~greenscapes.layout.instances.PLAN_SYMBOL_SCALE`), 0.75·0.8 = 0.6, the repair's
 #: tree-tree spacing (:data:`~greenscapes.layout.repair.DEFAULT_SPACING_FACTOR`).
 MIN_TOUCH = MIN_SYMBOL_TOUCH * PLAN_SYMBOL_SCALE
+#: Smallest ``touch`` of a large and a small tree of one group: their symbols at most 0.9 of their
+#: radii sum apart (a symbol painted over one of another class cuts its outline, which extraction
+#: then splits; at 0.75 it found 142 large trees of 120 on Kaisaniemen puisto).
+KIN_TOUCH = 0.9 * PLAN_SYMBOL_SCALE
 SHRUB = PLANT_CLASSES.index("shrub")
 #: φ of the repair's footprint rule: the placer keeps the footprint φ·r clear of obstacles too.
 FOOTPRINT_FACTOR = RepairConfig().footprint_factor
@@ -105,10 +109,11 @@ class Placer:
         for dx in range(-reach, reach + 1):
             for dy in range(-reach, reach + 1):
                 for j in self._cells.get((cx + dx, cy + dy), ()):
-                    kin = self.cls[j] == cls or (self.cls[j] != SHRUB and cls != SHRUB)
-                    same = kin and self.group[j] == group
+                    in_group = self.group[j] == group
+                    same = in_group and self.cls[j] == cls
+                    kin = in_group and not same and self.cls[j] != SHRUB and cls != SHRUB
                     standing = self.group[j] == -1
-                    f = touch if same else (1.0 if standing else between)
+                    f = touch if same else max(touch, KIN_TOUCH) if kin else (1.0 if standing else between)
                     need = f * (r + self.radius[j]) + (0.0 if same else clearance_m)
                     jx, jy = self.xy[j]
                     if (x - jx) ** 2 + (y - jy) ** 2 < need * need:
