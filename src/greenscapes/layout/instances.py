@@ -23,8 +23,10 @@ import numpy as np
 from greenscapes.geo import Grid
 from greenscapes.plants.species import PLANT_CLASSES
 
-#: q, a plan symbol's radius over its crown's (module docstring).
-PLAN_SYMBOL_SCALE = 0.8
+#: q per plant class (index of :data:`PLANT_CLASSES`), a plan symbol's radius over its crown's
+#: (module docstring): 0.8 for trees; 1 for shrubs, drawn at their spread as massed shrubs are
+#: (their symbols at 0.8 would fall under the extractor's size limit on a coarse grid).
+PLAN_SYMBOL_SCALE = np.array([0.8 if name != "shrub" else 1.0 for name in PLANT_CLASSES])
 
 
 @dataclass(frozen=True)
@@ -85,4 +87,4 @@ class Instances:
 
     def radius_m(self, grid: Grid) -> np.ndarray:
         """(n,) crown radii r = ρ/q [m]."""
-        return self.radius_px * grid.resolution_m / PLAN_SYMBOL_SCALE
+        return self.radius_px * grid.resolution_m / PLAN_SYMBOL_SCALE[self.cls]

@@ -47,11 +47,11 @@ MIN_SYMBOL_TOUCH = 0.75
 #: Smallest ``touch`` factor of the crowns: the symbols' limit on crowns drawn at q of their radius
 #: (:data:`~greenscapes.layout.instances.PLAN_SYMBOL_SCALE`), 0.75·0.8 = 0.6, the repair's
 #: tree-tree spacing (:data:`~greenscapes.layout.repair.DEFAULT_SPACING_FACTOR`).
-MIN_TOUCH = MIN_SYMBOL_TOUCH * PLAN_SYMBOL_SCALE
+MIN_TOUCH = MIN_SYMBOL_TOUCH * float(PLAN_SYMBOL_SCALE.min())
 #: Smallest ``touch`` of a large and a small tree of one group: their symbols at most 0.9 of their
 #: radii sum apart (a symbol painted over one of another class cuts its outline, which extraction
 #: then splits; at 0.75 it found 142 large trees of 120 on Kaisaniemen puisto).
-KIN_TOUCH = 0.9 * PLAN_SYMBOL_SCALE
+KIN_TOUCH = 0.9 * float(PLAN_SYMBOL_SCALE.min())
 SHRUB = PLANT_CLASSES.index("shrub")
 #: φ of the repair's footprint rule: the placer keeps the footprint φ·r clear of obstacles too.
 FOOTPRINT_FACTOR = RepairConfig().footprint_factor
@@ -88,11 +88,12 @@ class Placer:
         """Keep a disc free of instances (an open lawn or plaza)."""
         self.open_areas.append((x, y, radius_m))
 
-    def site_ok(self, xy_m: np.ndarray, radius_m: np.ndarray) -> np.ndarray:
+    def site_ok(self, xy_m: np.ndarray, radius_m: np.ndarray, cls: np.ndarray) -> np.ndarray:
         """(n,) the site rules for candidates (planting centre, crown on grass, open areas)."""
         ok = self.ctx.plantable(xy_m) & (self.ctx.clear_at(xy_m) >= FOOTPRINT_FACTOR * radius_m)
         if ok.any():
-            reach, beyond = self.ctx.crown_on_grass(xy_m[ok], PLAN_SYMBOL_SCALE * radius_m[ok])
+            symbol = PLAN_SYMBOL_SCALE[np.asarray(cls)[ok]] * radius_m[ok]
+            reach, beyond = self.ctx.crown_on_grass(xy_m[ok], symbol)
             ok[ok] = (reach >= self.min_editable) & (beyond <= self.max_beyond)
         for ox, oy, orad in self.open_areas:
             ok &= np.hypot(xy_m[:, 0] - ox, xy_m[:, 1] - oy) >= orad + radius_m
@@ -114,6 +115,8 @@ class Placer:
                     kin = in_group and not same and self.cls[j] != SHRUB and cls != SHRUB
                     standing = self.group[j] == -1
                     f = touch if same else max(touch, KIN_TOUCH) if kin else (1.0 if standing else between)
+                    if not standing:  # the symbols must stay apart enough to be split
+                        f = max(f, MIN_SYMBOL_TOUCH * max(PLAN_SYMBOL_SCALE[cls], PLAN_SYMBOL_SCALE[self.cls[j]]))
                     need = f * (r + self.radius[j]) + (0.0 if same else clearance_m)
                     jx, jy = self.xy[j]
                     if (x - jx) ** 2 + (y - jy) ** 2 < need * need:
@@ -151,9 +154,9 @@ class Placer:
         if min_trees:
             return self._place_groups(xy_m, radius_m, cls, group, touch, clearance_m, between, min_trees)
         touch, between = max(touch, MIN_TOUCH), max(between, MIN_TOUCH)
-        ok = self.site_ok(xy_m, radius_m)
+        ok = self.site_ok(xy_m, radius_m, cls)
         if mirror is not None:
-            ok &= self.site_ok(mirror, radius_m)
+            ok &= self.site_ok(mirror, radius_m, cls)
         added = 0
         for i in np.flatnonzero(ok):
             if limit is not None and added >= limit:
@@ -191,7 +194,7 @@ class Placer:
     ) -> int:  # fmt: skip
         """:meth:`place` with ``min_trees`` (no mirror, no limit)."""
         touch, between = max(touch, MIN_TOUCH), max(between, MIN_TOUCH)
-        ok = self.site_ok(xy_m, radius_m)
+        ok = self.site_ok(xy_m, radius_m, cls)
         dropped: set[int] = set()
         added, i, n = 0, 0, len(xy_m)
         while i < n:
@@ -252,5 +255,7 @@ class Placer:
         return Instances(
             cls=np.array(self.cls[k:], dtype=np.int64),
             uv_px=self.ctx.grid.world_to_pixel(xy),
-            radius_px=PLAN_SYMBOL_SCALE * np.array(self.radius[k:]) / self.ctx.grid.resolution_m,
+            radius_px=PLAN_SYMBOL_SCALE[np.array(self.cls[k:], dtype=np.int64)]
+            * np.array(self.radius[k:])
+            / self.ctx.grid.resolution_m,
         )

@@ -342,7 +342,7 @@ def _grown_clump(
     left out (NaN), as is the whole clump when its centre is not such a spot."""
     pts = np.full((len(radius), 2), np.nan)
     first = centre[None]
-    symbol = PLAN_SYMBOL_SCALE * radius
+    symbol = float(PLAN_SYMBOL_SCALE.min()) * radius  # a clump's members are trees
     if not (env.ctx.plantable(first)[0] and env.ctx.crown_on_grass(first, symbol[:1])[0][0] >= on_grass):
         return pts
     pts[0] = centre
