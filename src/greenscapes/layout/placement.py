@@ -8,13 +8,16 @@ A candidate i (class, centre, crown radius r_i) is accepted when
   :data:`~greenscapes.layout.instances.PLAN_SYMBOL_SCALE`) lies on editable grass reachable from
   the trunk, and at most ``max_beyond`` on grass beyond a path or another non-editable strip (the
   proposer paints grass only, and a symbol in plan is one piece; the crown may overhang a path);
-- it keeps clear of every accepted instance j: ‖x_i − x_j‖ ≥ f·(r_i + r_j), where f is the
-  candidate's ``touch`` factor for instances of the same group and class, large and small trees
-  counting as one (clumps of mixed trees, rows and hedges whose crowns touch: :data:`MIN_TOUCH`
-  ≤ f < 1), and ‖x_i − x_j‖ ≥ f_b·(r_i + r_j) + c
-  otherwise, f_b the layer's ``between`` factor (default 1: crowns of different groups do not
-  overlap; below 1 for a closed canopy, as in a woodland, down to :data:`MIN_TOUCH`) and c its extra
-  ``clearance_m`` (default 0);
+- it keeps clear of every accepted instance j: ‖x_i − x_j‖ ≥ f·(r_i + r_j) + c, where f
+  (:func:`pair_factor`) is the candidate's ``touch`` factor for an instance of its own group
+  (clumps, rows and hedges whose crowns touch: :data:`MIN_TOUCH` ≤ f < 1) and the layer's
+  ``between`` factor otherwise (default 1: crowns of different groups do not overlap; below 1 for a
+  closed canopy, as in a woodland), never so low that the two plan symbols could not be told apart
+  (:data:`MIN_SYMBOL_TOUCH`, :data:`MIN_CROSS_SYMBOL_TOUCH`); c is the layer's extra
+  ``clearance_m`` (default 0), not kept between two of one group and class;
+- a clump member (layers with ``min_trees``) that the planting tolerance pushed too close to one of
+  its own clump is moved out to the spacing (:meth:`Placer.settled`), and must still touch the
+  clump (:meth:`Placer._joins`);
 - and, for layers with ``min_run``, its group (a row) keeps at least that many members.
 - it lies outside every reserved open area (lawns kept free by a style);
 - and it keeps clear of the crowns of the trees kept standing (``ctx.standing_*``), which enter as
@@ -25,6 +28,7 @@ Neighbour look-ups use a uniform hash grid with cells of twice the largest radiu
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict
 from dataclasses import dataclass, field
 
@@ -48,13 +52,30 @@ MIN_SYMBOL_TOUCH = 0.75
 #: (:data:`~greenscapes.layout.instances.PLAN_SYMBOL_SCALE`), 0.75·0.8 = 0.6, the repair's
 #: tree-tree spacing (:data:`~greenscapes.layout.repair.DEFAULT_SPACING_FACTOR`).
 MIN_TOUCH = MIN_SYMBOL_TOUCH * float(PLAN_SYMBOL_SCALE.min())
-#: Smallest ``touch`` of a large and a small tree of one group: their symbols at most 0.9 of their
-#: radii sum apart (a symbol painted over one of another class cuts its outline, which extraction
-#: then splits; at 0.75 it found 142 large trees of 120 on Kaisaniemen puisto).
-KIN_TOUCH = 0.9 * float(PLAN_SYMBOL_SCALE.min())
+#: Smallest centre distance of two painted symbols of different classes over their radii sum: the
+#: one painted later cuts the other's outline, which extraction then splits unless the cut is shallow
+#: (at 0.75, it found 142 large trees of 120 on Kaisaniemen puisto; 57 of 48 in a woodland at 0.81).
+MIN_CROSS_SYMBOL_TOUCH = 0.9
 SHRUB = PLANT_CLASSES.index("shrub")
+#: How many times :meth:`Placer.settled` moves a clump member away from one of its own clump.
+SETTLE_MOVES = 3
+#: A clump member joins its clump when it stands within this many times the pair's spacing of a
+#: member already in (members are grown at 1-1.15 times it, then moved by the planting tolerance).
+JOIN_SLACK = 1.35
 #: φ of the repair's footprint rule: the placer keeps the footprint φ·r clear of obstacles too.
 FOOTPRINT_FACTOR = RepairConfig().footprint_factor
+
+
+def pair_factor(cls_i: int, cls_j: int, same_group: bool, touch: float, between: float = 1.0) -> float:
+    """Smallest centre distance of two new crowns over their radii sum (module docstring).
+
+    f = max(``touch`` if they are of one group else ``between``, s·max(q_i, q_j)), s the symbols'
+    floor: :data:`MIN_SYMBOL_TOUCH` for two of one class, :data:`MIN_CROSS_SYMBOL_TOUCH` for two
+    classes, so that the painted symbols (q·r) can still be split.
+    """
+    floor = MIN_SYMBOL_TOUCH if cls_i == cls_j else MIN_CROSS_SYMBOL_TOUCH
+    f = touch if same_group else between
+    return max(f, floor * float(max(PLAN_SYMBOL_SCALE[cls_i], PLAN_SYMBOL_SCALE[cls_j])))
 
 
 @dataclass
@@ -105,23 +126,57 @@ class Placer:
     ) -> bool:  # fmt: skip
         """Whether a crown at (x, y) keeps the spacing rule against every accepted instance
         (``between``: the factor f_b of the crowns of other groups, module docstring)."""
+        return self.conflict(x, y, r, cls, group, touch, clearance_m, between) is None
+
+    def conflict(
+        self, x: float, y: float, r: float, cls: int, group: int, touch: float, clearance_m: float = 0.0,
+        between: float = 1.0,
+    ) -> tuple[int, float] | None:  # fmt: skip
+        """The accepted instance j a crown at (x, y) is nearest to breaking the spacing rule with
+        (the largest shortfall need − ‖x − x_j‖), and the distance ``need`` it asks; None when the
+        rule holds against all."""
         cx, cy = self._cell(x, y)
         reach = 1 + int(clearance_m // (2.0 * self.max_radius_m)) + 1
+        worst: tuple[int, float] | None = None
+        short_m = 0.0
         for dx in range(-reach, reach + 1):
             for dy in range(-reach, reach + 1):
                 for j in self._cells.get((cx + dx, cy + dy), ()):
-                    in_group = self.group[j] == group
-                    same = in_group and self.cls[j] == cls
-                    kin = in_group and not same and self.cls[j] != SHRUB and cls != SHRUB
-                    standing = self.group[j] == -1
-                    f = touch if same else max(touch, KIN_TOUCH) if kin else (1.0 if standing else between)
-                    if not standing:  # the symbols must stay apart enough to be split
-                        f = max(f, MIN_SYMBOL_TOUCH * max(PLAN_SYMBOL_SCALE[cls], PLAN_SYMBOL_SCALE[self.cls[j]]))
-                    need = f * (r + self.radius[j]) + (0.0 if same else clearance_m)
+                    if self.group[j] == -1:  # a standing tree: crowns apart
+                        f, extra = 1.0, clearance_m
+                    else:
+                        in_group = self.group[j] == group
+                        f = pair_factor(cls, self.cls[j], in_group, touch, between)
+                        extra = 0.0 if in_group and self.cls[j] == cls else clearance_m
+                    need = f * (r + self.radius[j]) + extra
                     jx, jy = self.xy[j]
-                    if (x - jx) ** 2 + (y - jy) ** 2 < need * need:
-                        return False
-        return True
+                    gap = need - math.hypot(x - jx, y - jy)
+                    if gap > short_m:
+                        worst, short_m = (j, need), gap
+        return worst
+
+    def settled(
+        self, x: float, y: float, r: float, cls: int, group: int, touch: float, clearance_m: float,
+        between: float, moves: int = SETTLE_MOVES,
+    ) -> tuple[float, float] | None:  # fmt: skip
+        """Where a clump member planted at (x, y) ends up: moved straight away from the member of
+        its own group it is too close to, to the spacing distance, at most ``moves`` times (a
+        planter keeps the spacing from the trees already in; the planting tolerance had pushed it
+        in), then checked against the site rules. None when it still breaks a rule, or is too close
+        to a crown of another group (that is not moved for)."""
+        for _ in range(moves + 1):
+            hit = self.conflict(x, y, r, cls, group, touch, clearance_m, between)
+            if hit is None:
+                ok = self.site_ok(np.array([[x, y]]), np.array([r]), np.array([cls]))[0]
+                return (x, y) if ok else None
+            j, need = hit
+            if self.group[j] != group:
+                return None
+            jx, jy = self.xy[j]
+            d = math.hypot(x - jx, y - jy)
+            ux, uy = ((x - jx) / d, (y - jy) / d) if d > 1e-9 else (1.0, 0.0)
+            x, y = jx + ux * (need + 1e-6), jy + uy * (need + 1e-6)
+        return None
 
     def add(self, x: float, y: float, r: float, cls: int, group: int) -> None:
         """Accept an instance (callers check :meth:`clear` and :meth:`site_ok` first)."""
@@ -208,8 +263,9 @@ class Placer:
             first, trees = len(self.cls), 0
             for k in range(i, end):
                 x, y, r, c = float(xy_m[k, 0]), float(xy_m[k, 1]), float(radius_m[k]), int(cls[k])
-                if ok[k] and self.clear(x, y, r, c, g, touch, clearance_m, between):
-                    self.add(x, y, r, c, g)
+                spot = self.settled(x, y, r, c, g, touch, clearance_m, between) if ok[k] else None
+                if spot is not None and (c == SHRUB or trees == 0 or self._joins(*spot, r, c, first, touch)):
+                    self.add(*spot, r, c, g)
                     trees += c != SHRUB
             has_trees = bool(np.any(cls[i:end] != SHRUB))
             if has_trees and trees < min_trees:
@@ -219,6 +275,20 @@ class Placer:
                 added += len(self.cls) - first
             i = end
         return added
+
+    def _joins(self, x: float, y: float, r: float, cls: int, first: int, touch: float) -> bool:
+        """Whether a crown touches a tree accepted since index ``first`` (its clump so far): a centre
+        distance within :data:`JOIN_SLACK` times the pair's spacing (:func:`pair_factor`). A clump is
+        grown with each member touching an earlier one; a member whose neighbour was refused would
+        otherwise stand alone."""
+        for j in range(first, len(self.cls)):
+            if self.cls[j] == SHRUB:
+                continue
+            need = pair_factor(cls, self.cls[j], True, touch) * (r + self.radius[j])
+            jx, jy = self.xy[j]
+            if math.hypot(x - jx, y - jy) <= JOIN_SLACK * need:
+                return True
+        return False
 
     def _truncate(self, count: int) -> None:
         """Take back the instances added after the first ``count``."""

@@ -19,6 +19,7 @@ import shapely
 
 from greenscapes.layout.context import SiteContext, straight_runs
 from greenscapes.layout.instances import PLAN_SYMBOL_SCALE
+from greenscapes.layout.placement import pair_factor
 from greenscapes.plants.species import PLANT_CLASSES
 
 Params = Mapping[str, Any]
@@ -331,29 +332,41 @@ def _by_lawn_edge(env: Env, pts: np.ndarray, spread_m: float) -> np.ndarray:
 
 
 def _grown_clump(
-    env: Env, centre: np.ndarray, radius: np.ndarray, touch: float, on_grass: float, tries: int = 48
+    env: Env,
+    centre: np.ndarray,
+    radius: np.ndarray,
+    cls: np.ndarray,
+    touch: float,
+    on_grass: float,
+    tries: int = 48,
 ) -> np.ndarray:
-    """(k, 2) centres of a compact clump of crowns of the given radii grown from ``centre``: each next
-    crown touches a random earlier one, at a centre distance of ``touch``·(1 … 1.15)·(r_i + r_j) in a
-    random direction; of ``tries`` such spots the first that is plantable, has at least ``on_grass``
-    of its plan symbol (q·r, :data:`~greenscapes.layout.instances.PLAN_SYMBOL_SCALE`) on grass
-    reachable from its trunk and keeps ``touch``·(r_i + r_j) from every other
-    member is taken, so that a clump grows along the lawn it stands on. A crown that finds none is
-    left out (NaN), as is the whole clump when its centre is not such a spot."""
+    """(k, 2) centres of a compact clump of crowns of the given radii and classes grown from
+    ``centre``: each next crown touches a random earlier one (of its own class when there is one),
+    at a centre distance of f·(1 … 1.05)·(r_i + r_j) in a random direction, f the placer's factor
+    for the pair (:func:`~greenscapes.layout.placement.pair_factor`, ``touch`` within a class). Of
+    ``tries`` such spots the first that is plantable, has at least ``on_grass`` of its plan symbol
+    (q·r, :data:`~greenscapes.layout.instances.PLAN_SYMBOL_SCALE`) on grass reachable from its
+    trunk and keeps f·(r_i + r_j) from every other member is taken, so that a clump grows along the
+    lawn it stands on. A crown that finds none is left out (NaN), as is the whole clump when its
+    centre is not such a spot."""
     pts = np.full((len(radius), 2), np.nan)
     first = centre[None]
-    symbol = float(PLAN_SYMBOL_SCALE.min()) * radius  # a clump's members are trees
+    symbol = PLAN_SYMBOL_SCALE[cls] * radius
     if not (env.ctx.plantable(first)[0] and env.ctx.crown_on_grass(first, symbol[:1])[0][0] >= on_grass):
         return pts
     pts[0] = centre
+    f = np.array([[pair_factor(int(a), int(b), True, touch) for b in cls] for a in cls])
     for i in range(1, len(radius)):
         placed = np.flatnonzero(~np.isnan(pts[:i, 0]))
-        j = placed[env.rng.integers(len(placed), size=tries)]
+        kin = placed[cls[placed] == cls[i]]
+        near = kin if len(kin) else placed  # a crown grows beside one of its own class if it can
+        j = near[env.rng.integers(len(near), size=tries)]
         ang = env.rng.random(tries) * 2.0 * np.pi
-        d = touch * (1.0 + 0.15 * env.rng.random(tries)) * (radius[i] + radius[j])
+        d = f[i, j] * (1.0 + 0.05 * env.rng.random(tries)) * (radius[i] + radius[j])
         spots = pts[j] + d[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
         gap = np.hypot(spots[:, None, 0] - pts[placed, 0], spots[:, None, 1] - pts[placed, 1])
-        ok = np.all(gap >= touch * (radius[placed] + radius[i]) - 1e-9, axis=1) & env.ctx.plantable(spots)
+        need = f[i, placed] * (radius[placed] + radius[i]) - 1e-9
+        ok = np.all(gap >= need, axis=1) & env.ctx.plantable(spots)
         if ok.any():
             ok[ok] = env.ctx.crown_on_grass(spots[ok], np.full(ok.sum(), symbol[i]))[0] >= on_grass
         if ok.any():
@@ -385,7 +398,7 @@ def clumps(env: Env, p: Params) -> Candidates:
         members = env.classes(p, int(k))
         members = members[np.argsort(-members, kind="stable")[::-1]]  # large trees first, at the heart
         r = env.radii(members)
-        pts = _grown_clump(env, centre, r, touch, float(p.get("on_grass", 0.8)))
+        pts = _grown_clump(env, centre, r, members, touch, float(p.get("on_grass", 0.8)))
         ok = ~np.isnan(pts[:, 0])
         if not ok.any():
             continue
