@@ -215,7 +215,8 @@ def edge_allee(env: Env, p: Params) -> Candidates:
 
     Every straight run of the lot boundary (simplified to 1 m) at least ``min_length_m`` long and
     within ``align_tolerance_deg`` of the frame axis (or, with ``cross``, of either axis) gets one
-    row at each inset of ``insets_m`` inside the lot: trees ``spacing_m`` apart, centred on the run
+    row at each inset of ``insets_m`` inside the lot (shifted to the lawn with ``inset_range_m``,
+    :func:`_edge_insets`): trees ``spacing_m`` apart, centred on the run
     (so that opposite edges of a symmetric lot mirror each other), ``end_margin_m`` free at its ends.
     """
     theta = env.angle(p)
@@ -229,10 +230,31 @@ def edge_allee(env: Env, p: Params) -> Candidates:
         n = np.array([-d[1], d[0]]) / np.hypot(*d)
         if not shapely.contains_xy(env.ctx.lot, *(0.5 * (a + b) + 2.0 * n)):
             n = -n
-        for inset in p["insets_m"]:
-            pts = _line(a + float(inset) * n, b + float(inset) * n, spacing, margin)
+        for inset in _edge_insets(env, a, b, n, spacing, margin, p):
+            pts = _line(a + inset * n, b + inset * n, spacing, margin)
             parts.append((pts, env.classes(p, len(pts)), np.full(len(pts), env.groups(1)[0])))
     return _concat(env, parts, float(p.get("touch", 1.0)))
+
+
+def _edge_insets(
+    env: Env, a: np.ndarray, b: np.ndarray, n: np.ndarray, spacing: float, margin: float, p: Params
+) -> list[float]:
+    """The insets [m] of an edge allée's rows along the run a→b (inward normal n): ``insets_m`` as
+    given, or with ``inset_range_m`` = [lo, hi] the whole pattern shifted inwards by the Δ ∈ [0, hi − lo]
+    (1 m steps) that puts the most of its trees on plantable ground, the smallest on ties: the mall
+    goes where the lawn is, not onto a path that runs beside the edge."""
+    insets = np.array([float(v) for v in p["insets_m"]])
+    if "inset_range_m" not in p:
+        return list(insets)
+    lo, hi = (float(v) for v in p["inset_range_m"])
+    shifts = np.arange(0.0, max(hi - lo, 0.0) + 1e-9, 1.0)
+    score = [
+        sum(env.ctx.plantable(_line(a + (lo + d + t - insets[0]) * n, b + (lo + d + t - insets[0]) * n,
+                                    spacing, margin)).sum() for t in insets)
+        for d in shifts
+    ]  # fmt: skip
+    best = float(shifts[int(np.argmax(score))])
+    return list(lo + best + insets - insets[0])
 
 
 def parterres(env: Env, p: Params) -> Candidates:
