@@ -18,6 +18,8 @@ import numpy as np
 import shapely
 
 from greenscapes.layout.context import SiteContext, straight_runs
+from greenscapes.layout.instances import PLAN_SYMBOL_SCALE
+from greenscapes.layout.placement import pair_factor
 from greenscapes.plants.species import PLANT_CLASSES
 
 Params = Mapping[str, Any]
@@ -213,7 +215,8 @@ def edge_allee(env: Env, p: Params) -> Candidates:
 
     Every straight run of the lot boundary (simplified to 1 m) at least ``min_length_m`` long and
     within ``align_tolerance_deg`` of the frame axis (or, with ``cross``, of either axis) gets one
-    row at each inset of ``insets_m`` inside the lot: trees ``spacing_m`` apart, centred on the run
+    row at each inset of ``insets_m`` inside the lot (shifted to the lawn with ``inset_range_m``,
+    :func:`_edge_insets`): trees ``spacing_m`` apart, centred on the run
     (so that opposite edges of a symmetric lot mirror each other), ``end_margin_m`` free at its ends.
     """
     theta = env.angle(p)
@@ -227,10 +230,31 @@ def edge_allee(env: Env, p: Params) -> Candidates:
         n = np.array([-d[1], d[0]]) / np.hypot(*d)
         if not shapely.contains_xy(env.ctx.lot, *(0.5 * (a + b) + 2.0 * n)):
             n = -n
-        for inset in p["insets_m"]:
-            pts = _line(a + float(inset) * n, b + float(inset) * n, spacing, margin)
+        for inset in _edge_insets(env, a, b, n, spacing, margin, p):
+            pts = _line(a + inset * n, b + inset * n, spacing, margin)
             parts.append((pts, env.classes(p, len(pts)), np.full(len(pts), env.groups(1)[0])))
     return _concat(env, parts, float(p.get("touch", 1.0)))
+
+
+def _edge_insets(
+    env: Env, a: np.ndarray, b: np.ndarray, n: np.ndarray, spacing: float, margin: float, p: Params
+) -> list[float]:
+    """The insets [m] of an edge allée's rows along the run a→b (inward normal n): ``insets_m`` as
+    given, or with ``inset_range_m`` = [lo, hi] the whole pattern shifted inwards by the Δ ∈ [0, hi − lo]
+    (1 m steps) that puts the most of its trees on plantable ground, the smallest on ties: the mall
+    goes where the lawn is, not onto a path that runs beside the edge."""
+    insets = np.array([float(v) for v in p["insets_m"]])
+    if "inset_range_m" not in p:
+        return list(insets)
+    lo, hi = (float(v) for v in p["inset_range_m"])
+    shifts = np.arange(0.0, max(hi - lo, 0.0) + 1e-9, 1.0)
+    score = [
+        sum(env.ctx.plantable(_line(a + (lo + d + t - insets[0]) * n, b + (lo + d + t - insets[0]) * n,
+                                    spacing, margin)).sum() for t in insets)
+        for d in shifts
+    ]  # fmt: skip
+    best = float(shifts[int(np.argmax(score))])
+    return list(lo + best + insets - insets[0])
 
 
 def parterres(env: Env, p: Params) -> Candidates:
@@ -330,29 +354,43 @@ def _by_lawn_edge(env: Env, pts: np.ndarray, spread_m: float) -> np.ndarray:
 
 
 def _grown_clump(
-    env: Env, centre: np.ndarray, radius: np.ndarray, touch: float, on_grass: float, tries: int = 12
+    env: Env,
+    centre: np.ndarray,
+    radius: np.ndarray,
+    cls: np.ndarray,
+    touch: float,
+    on_grass: float,
+    tries: int = 48,
 ) -> np.ndarray:
-    """(k, 2) centres of a compact clump of crowns of the given radii grown from ``centre``: each next
-    crown touches a random earlier one, at a centre distance of ``touch``·(1 … 1.15)·(r_i + r_j) in a
-    random direction; of ``tries`` such spots the first that is plantable, has at least ``on_grass``
-    of its crown on grass reachable from its trunk and keeps ``touch``·(r_i + r_j) from every other
-    member is taken, so that a clump grows along the lawn it stands on. A crown that finds none is
-    left out (NaN), as is the whole clump when its centre is not such a spot."""
+    """(k, 2) centres of a compact clump of crowns of the given radii and classes grown from
+    ``centre``: each next crown touches a random earlier one (of its own class when there is one),
+    at a centre distance of f·(1 … 1.05)·(r_i + r_j) in a random direction, f the placer's factor
+    for the pair (:func:`~greenscapes.layout.placement.pair_factor`, ``touch`` within a class). Of
+    ``tries`` such spots the first that is plantable, has at least ``on_grass`` of its plan symbol
+    (q·r, :data:`~greenscapes.layout.instances.PLAN_SYMBOL_SCALE`) on grass reachable from its
+    trunk and keeps f·(r_i + r_j) from every other member is taken, so that a clump grows along the
+    lawn it stands on. A crown that finds none is left out (NaN), as is the whole clump when its
+    centre is not such a spot."""
     pts = np.full((len(radius), 2), np.nan)
     first = centre[None]
-    if not (env.ctx.plantable(first)[0] and env.ctx.crown_on_grass(first, radius[:1])[0][0] >= on_grass):
+    symbol = PLAN_SYMBOL_SCALE[cls] * radius
+    if not (env.ctx.plantable(first)[0] and env.ctx.crown_on_grass(first, symbol[:1])[0][0] >= on_grass):
         return pts
     pts[0] = centre
+    f = np.array([[pair_factor(int(a), int(b), True, touch) for b in cls] for a in cls])
     for i in range(1, len(radius)):
         placed = np.flatnonzero(~np.isnan(pts[:i, 0]))
-        j = placed[env.rng.integers(len(placed), size=tries)]
+        kin = placed[cls[placed] == cls[i]]
+        near = kin if len(kin) else placed  # a crown grows beside one of its own class if it can
+        j = near[env.rng.integers(len(near), size=tries)]
         ang = env.rng.random(tries) * 2.0 * np.pi
-        d = touch * (1.0 + 0.15 * env.rng.random(tries)) * (radius[i] + radius[j])
+        d = f[i, j] * (1.0 + 0.05 * env.rng.random(tries)) * (radius[i] + radius[j])
         spots = pts[j] + d[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
         gap = np.hypot(spots[:, None, 0] - pts[placed, 0], spots[:, None, 1] - pts[placed, 1])
-        ok = np.all(gap >= touch * (radius[placed] + radius[i]) - 1e-9, axis=1) & env.ctx.plantable(spots)
+        need = f[i, placed] * (radius[placed] + radius[i]) - 1e-9
+        ok = np.all(gap >= need, axis=1) & env.ctx.plantable(spots)
         if ok.any():
-            ok[ok] = env.ctx.crown_on_grass(spots[ok], np.full(ok.sum(), radius[i]))[0] >= on_grass
+            ok[ok] = env.ctx.crown_on_grass(spots[ok], np.full(ok.sum(), symbol[i]))[0] >= on_grass
         if ok.any():
             pts[i] = spots[int(np.argmax(ok))]
     return pts
@@ -361,10 +399,15 @@ def _grown_clump(
 def clumps(env: Env, p: Params) -> Candidates:
     """Compact clumps of ``sizes`` trees with touching crowns (:func:`_grown_clump`), shrubs on their
     edges; with ``lawn_edge_m``, the clumps at the edges of the open lawns are tried first
-    (:func:`_by_lawn_edge`)."""
+    (:func:`_by_lawn_edge`); with ``band_m`` = [inner, outer], only centres that far inside the lot
+    boundary [m] are tried (a boundary belt made of clumps)."""
     n = _count(env, p)
     touch = float(p.get("touch", 0.8))
     centres = env.ctx.sample_planting(env.rng, n * 3)
+    if "band_m" in p:
+        inner, outer = (float(v) for v in p["band_m"])
+        depth = shapely.distance(shapely.boundary(env.ctx.lot), shapely.points(centres))
+        centres = centres[(depth >= inner) & (depth <= outer)]
     if "lawn_edge_m" in p:
         centres = _by_lawn_edge(env, centres, float(p["lawn_edge_m"]))
     sizes = env.rng.choice(
@@ -377,7 +420,7 @@ def clumps(env: Env, p: Params) -> Candidates:
         members = env.classes(p, int(k))
         members = members[np.argsort(-members, kind="stable")[::-1]]  # large trees first, at the heart
         r = env.radii(members)
-        pts = _grown_clump(env, centre, r, touch, float(p.get("on_grass", 0.8)))
+        pts = _grown_clump(env, centre, r, members, touch, float(p.get("on_grass", 0.8)))
         ok = ~np.isnan(pts[:, 0])
         if not ok.any():
             continue
