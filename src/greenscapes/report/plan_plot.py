@@ -123,11 +123,12 @@ def _legend_entries(
     layouts: Sequence[Plants], colours: dict[str, Any], viewpoints: bool
 ) -> tuple[list[Any], list[str], set[int]]:
     """The legend's handles and labels, and the indices of its headings (a class with its counts,
-    then its species with theirs, prior → refined; then the marks)."""
+    then its species with theirs, one count per layout in order: prior → refined for two; then the
+    marks)."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    prior, refined = (Counter(zip(p.cls, p.species, strict=True)) for p in layouts)
+    counts = [Counter(zip(p.cls, p.species, strict=True)) for p in layouts]
     handles: list[Any] = []
     labels: list[str] = []
     headings: set[int] = set()
@@ -141,11 +142,10 @@ def _legend_entries(
     for cls in PLANT_CLASSES:
         rows = [k for k in order if k[0] == cls]
         if rows:
-            before, after = sum(prior[k] for k in rows), sum(refined[k] for k in rows)
-            heading(f"{cls.replace('_', ' ')}s: {before} → {after}")
+            heading(f"{cls.replace('_', ' ')}s: " + " → ".join(str(sum(c[k] for k in rows)) for c in counts))
         for key in rows:
             handles.append(Patch(facecolor=colours[key[1]], edgecolor="#333333", lw=0.4))
-            labels.append(f"{key[1]}  {prior[key]} → {refined[key]}")
+            labels.append(f"{key[1]}  " + " → ".join(str(c[key]) for c in counts))
     heading("marks")
     if any(p.existing.any() for p in layouts):
         handles.append(Patch(facecolor="white", edgecolor=_EXISTING_EDGE, lw=1.6))
@@ -165,8 +165,9 @@ def plans_figure(
     viewpoints: np.ndarray,
     extent: tuple[float, float, float, float],
 ) -> Any:
-    """The figure of the plans of ``layouts`` (prior, refined) over ``extent`` (x0, x1, y0, y1) [m],
-    north up, equal scale, with the species legend below."""
+    """The figure of the plans of ``layouts`` (prior, refined; or more, in a row) over ``extent``
+    (x0, x1, y0, y1) [m], north up, equal scale, with the species legend below (counts per layout,
+    in their order)."""
     plt = pyplot()
     colours = species_colours(layouts)
     handles, labels, headings = _legend_entries(layouts, colours, bool(len(viewpoints)))
@@ -187,8 +188,9 @@ def plans_figure(
         ax.set_xlabel("x east [m]", fontsize=8)
         ax.tick_params(labelsize=7)
     np.atleast_1d(axes)[0].set_ylabel("y north [m]", fontsize=8)
+    counts = "prior → refined" if len(layouts) == 2 else "counts per plan, left to right"
     legend = fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=8.5, frameon=False,
-                        handlelength=1.2, columnspacing=1.6, title="species: prior → refined",
+                        handlelength=1.2, columnspacing=1.6, title=f"species: {counts}",
                         title_fontproperties={"weight": "bold", "size": 9.5})  # fmt: skip
     for i, text in enumerate(legend.get_texts()):
         if i in headings:

@@ -52,6 +52,7 @@ from greenscapes.errors import ConfigError
 from greenscapes.plants.species import crown_ellipsoid
 
 if TYPE_CHECKING:
+    from greenscapes.plants.species import SpeciesLibrary
     from greenscapes.scene import Scene
 
 #: log10(e)·10: energy attenuation [dB] per neper of energy.
@@ -296,16 +297,30 @@ class Crowns:
     def from_scene(cls, scene: Scene) -> Crowns:
         """The crowns of a scene: h = c·(1 − ρ)/2, cz = c·ρ + h; ℓ_f from k_ac and the species' mean
         crown (module docstring)."""
-        lib = scene.static.library
         centre, axes = scene.crowns()
-        mean = lib.mu[scene.species]
-        _, mean_half = crown_ellipsoid(mean[:, 2], lib.crown_base_ratio[scene.species])
+        return cls.of_species(scene.static.library, scene.species, centre, axes, scene.z[:, 5])
+
+    @classmethod
+    def of_species(
+        cls,
+        library: SpeciesLibrary,
+        species: np.ndarray,
+        centre_m: np.ndarray,
+        axes_m: np.ndarray,
+        k_ac: np.ndarray,
+    ) -> Crowns:
+        """Crowns of given (n, 3) centres and semi-axes [m] of library species with foliage
+        densities k_ac: ℓ_f from k_ac and the species' mean crown, the species' descriptors
+        (module docstring)."""
+        species = np.asarray(species, dtype=np.int64)
+        mean = library.mu[species]
+        _, mean_half = crown_ellipsoid(mean[:, 2], library.crown_base_ratio[species])
         chord = mean_chord_m(mean[:, 0], mean[:, 1], mean_half)
-        desc = lib.acoustic[scene.species]
+        desc = library.acoustic[species]
         return cls(
-            centre_m=centre,
-            axes_m=axes,
-            free_path_m=free_path_m(scene.z[:, 5], chord),
+            centre_m=np.asarray(centre_m, dtype=float),
+            axes_m=np.asarray(axes_m, dtype=float),
+            free_path_m=free_path_m(np.asarray(k_ac, dtype=float), chord),
             s_rand=desc[:, 0].copy(),
             d_n=desc[:, 1].copy(),
             mu=desc[:, 2:5].copy(),
