@@ -146,6 +146,13 @@ def figure(ctx: Context, scenes: list[dict[str, Any]]) -> str:
     return "surrogates_scatter.png"
 
 
+def _slim(scene: dict[str, Any]) -> dict[str, Any]:
+    """A scene's record without its per cell × hour shade pairs (tens of thousands: the statistics
+    and the figure keep what they say); the hourly and per-viewpoint pairs stay."""
+    shade = {k: v for k, v in scene["shade"].items() if k not in ("surrogate", "reference")}
+    return scene | {"shade": shade}
+
+
 def run(ctx: Context) -> dict[str, Any]:
     """Every scene, the agreement statistics and the figure."""
     conf = settings(ctx)
@@ -159,7 +166,7 @@ def run(ctx: Context) -> dict[str, Any]:
 
     out = {
         "settings": conf,
-        "scenes": scenes,
+        "scenes": [_slim(sc) for sc in scenes],
         "shade_cells": pooled("shade", "surrogate", "reference"),
         "shade_hourly": pooled("shade", "hour_surrogate", "hour_reference"),
         "svf": pooled("svf", "surrogate", "reference"),
