@@ -33,7 +33,8 @@ from greenscapes.optimize.encoding import Encoding
 from greenscapes.optimize.objective import Objective, load_objective
 from greenscapes.optimize.refine import RefineConfig, start, step
 from greenscapes.parallel import EvaluationJob, make_executor, one_blas_thread
-from greenscapes.pipeline.propose import Proposals, ProposeRequest, make_proposals
+from greenscapes.pipeline.propose import RANDOM_PRIOR, Proposals, ProposeRequest, make_proposals
+from greenscapes.pipeline.scenes import standing_as_design
 from greenscapes.scene import Scene
 from greenscapes.site.geojson import load_json
 
@@ -82,16 +83,21 @@ class Prepared:
 def prepare(
     site: SiteSpec, request: ProposeRequest, scene: Callable[[Scene], Scene] | None = None
 ) -> Prepared:
-    """Propose and repair as ``greenscapes design`` does, build the Evaluator, score the prior.
-    ``scene`` may replace the proposal's scene by another on the same site (a subset, for timing)."""
+    """Propose and repair as ``greenscapes design`` does (with ``--prior existing``, its standing
+    trees refined: :func:`~greenscapes.pipeline.scenes.standing_as_design`), build the Evaluator,
+    score the prior. ``scene`` may replace the proposal's scene by another on the same site (a
+    subset, for timing)."""
     t0 = time.perf_counter()
     made = make_proposals(site.path, site.lot, request, SiteConfig())
     prior = made.built[0].scene if scene is None else scene(made.built[0].scene)
+    field = RepairField.from_masks(made.loaded.masks)
+    if request.prior not in (None, RANDOM_PRIOR):
+        prior, field = standing_as_design(prior, made.loaded)
     with one_blas_thread():
         evaluator = Evaluator(prior.static, EvaluatorConfig())
         evaluator.anchor(prior)
         metrics = dict(evaluator.values(prior))
-    encoding = Encoding.of(prior, RepairField.from_masks(made.loaded.masks))
+    encoding = Encoding.of(prior, field)
     return Prepared(site, made, prior, evaluator, encoding, metrics, time.perf_counter() - t0)
 
 

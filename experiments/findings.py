@@ -78,12 +78,6 @@ def objectives(r: Record) -> list[str]:
         )
     else:
         out.append("Every preset moved its own term the way it asks.")
-    out.append(
-        "`greenscapes design --prior existing` does not refine the standing trees although design.py's "
-        "docstring says it does (the encoding refines only non-standing plants, so its search dimension "
-        "is 0): this experiment marks the mapped trees as design plants itself; the command needs the same "
-        "change (a later issue)."
-    )
     return out
 
 

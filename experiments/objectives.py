@@ -1,10 +1,9 @@
 """Experiment 3, the method paper's Fig. 12: one objective at a time, from the real park.
 
-The reference layout is Kaisaniemen puisto's mapped trees (``--prior existing``), made refinable
-here: ``greenscapes design --prior existing`` keeps the standing trees fixed (its encoding refines
-only non-standing plants, so nothing moves), while the paper refines the real park's trees, so the
-experiment marks them as design plants (positions and classes fixed, sizes and species free; a
-tree whose crown meets an obstacle at its mapped size stays standing, having no feasible box). One
+The reference layout is Kaisaniemen puisto's mapped trees (``--prior existing``), refined as
+``greenscapes design --prior existing`` refines them (positions and classes fixed, sizes and
+species free; a tree that breaks the repair's rules as it stands stays standing:
+:func:`~greenscapes.pipeline.scenes.standing_as_design`). One
 run per dominant-term preset; per preset, every metric before and after, the dominant term's move
 (the way its mode asks) and the substitutions (plants whose species differs from the reference's).
 Figures: the plans (a) reference … (f) and the eye-level views at viewpoint 0.
@@ -12,7 +11,6 @@ Figures: the plans (a) reference … (f) and the eye-level views at viewpoint 0.
 
 from __future__ import annotations
 
-import dataclasses
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -52,17 +50,6 @@ def dominant(goal: Objective, before: dict[str, Any]) -> tuple[str, int]:
         assert term.target is not None
         return term.metric, 1 if term.target > float(before[term.metric]) else -1
     return term.metric, 1 if term.mode == "raise" else -1
-
-
-def _as_design(scene: Scene) -> Scene:
-    """The mapped trees as design plants (refined, positions fixed), but for those whose footprint
-    meets an obstacle at their mapped size (a crown over a path or a wall breaks the repair's rules,
-    so the encoding has no feasible box for it): they stay standing."""
-    from greenscapes.layout.repair import RepairConfig, RepairField
-
-    field = RepairField.from_masks(scene.static.masks)
-    hits = field.footprint_hits(scene.xy_m, RepairConfig().footprint_factor * scene.crown_radius_m())
-    return dataclasses.replace(scene, existing=np.asarray(hits, dtype=bool))
 
 
 def _one(ctx: Context, prep: Prepared, name: str, conf: dict[str, Any]) -> dict[str, Any]:
@@ -133,7 +120,7 @@ def run(ctx: Context) -> dict[str, Any]:
     """The reference and one refinement per preset, the table and the figures."""
     conf = settings(ctx)
     units = Units(ctx.out, NAME, {"settings": conf, "quick": ctx.quick})
-    prep = prepare(KAISANIEMI, ProposeRequest("", prior="existing"), _as_design)
+    prep = prepare(KAISANIEMI, ProposeRequest("", prior="existing"))
     runs = {name: units.get(name, _one, ctx, prep, name, conf) for name in PRESETS}
     scenes = [prep.prior] + [
         prep.prior.substituted(np.array(r["species"]), np.array(r["scale"])) for r in runs.values()

@@ -140,3 +140,28 @@ def test_standing_trees_in_conflict_with_each_other_are_not_violations() -> None
     assert (
         violations(np.zeros((0, 2)), np.zeros(0), np.zeros(0, np.int64), field, standing=standing).size == 0
     )
+
+
+def test_prior_existing_refines_the_mapped_trees_that_keep_the_rules() -> None:
+    """``design --prior existing`` refines the mapped trees (the paper's real park), checked on the lot
+    without their crowns carved out: those that keep every repair rule as they stand become design
+    plants, the rest stay standing, each for a rule it breaks; the encoding then has a dimension."""
+    from greenscapes.optimize.encoding import Encoding
+    from greenscapes.pipeline.propose import ProposeRequest, make_proposals
+    from greenscapes.pipeline.scenes import standing_as_design
+
+    made = make_proposals(LONDON, FINSBURY, ProposeRequest("", prior="existing"), SiteConfig())
+    scene = made.built[0].scene
+    assert scene.existing.all()
+    refined, field = standing_as_design(scene, made.loaded)
+    design, kept = ~refined.existing, refined.existing
+    r = scene.crown_radius_m()
+    assert design.sum() >= 5, design.sum()
+    assert (violations(scene.xy_m[design], r[design], scene.cls[design], field,
+                       standing=Standing(scene.xy_m[kept], r[kept], scene.cls[kept])) == "").all()  # fmt: skip
+    if kept.any():  # each tree left standing breaks a rule beside the design trees
+        alone = violations(scene.xy_m, r, scene.cls, field)
+        assert (alone[kept] != "").all()
+    # the carved masks would have refused every one of them: their own crowns are not plantable
+    assert (violations(scene.xy_m, r, scene.cls, RepairField.from_masks(made.loaded.masks)) != "").all()
+    assert Encoding.of(refined, field).dimension > 0

@@ -2,9 +2,11 @@
 
 The proposal is made as ``greenscapes propose`` makes it (one proposal; ``--prior existing`` or an
 inventory refines the standing trees instead, positions fixed, as the method's paper does for its
-real park; ``--prior random`` places the style's class counts uniformly on the planting mask and
-repairs them, the paper's random initialisation). The prior is scored with every surrogate, refined
-by :mod:`greenscapes.optimize.refine` on the chosen executor, and the best feasible layout is
+real park, those that keep the repair's rules as they stand:
+:func:`~greenscapes.pipeline.scenes.standing_as_design`; ``--prior random`` places the style's class
+counts uniformly on the planting mask and repairs them, the paper's random initialisation). The
+prior is scored with every surrogate, refined by :mod:`greenscapes.optimize.refine` on the chosen
+executor, and the best feasible layout is
 written beside it, with the report page (:func:`greenscapes.report.page.write_report`). After
 every generation the search is checkpointed into a hidden folder beside ``--out``
 (``.NAME.checkpoint/``, written atomically); ``--resume DIR`` continues a killed run from it and
@@ -35,7 +37,7 @@ from greenscapes.errors import ConfigError, InputError
 from greenscapes.export.outdir import check_output_dir, staged_output, write_json
 from greenscapes.optimize.objective import Objective
 from greenscapes.optimize.refine import RefineConfig
-from greenscapes.pipeline.propose import ProposeRequest, make_proposals, write_proposals
+from greenscapes.pipeline.propose import RANDOM_PRIOR, ProposeRequest, make_proposals, write_proposals
 from greenscapes.progress import QUIET, Progress
 
 #: Bumped when the checkpoint's content changes meaning.
@@ -138,6 +140,7 @@ def run_design(
     from greenscapes.parallel import EXECUTORS, EvaluationJob, make_executor, one_blas_thread
     from greenscapes.pipeline.binding import BINDING_KEY, site_binding
     from greenscapes.pipeline.export import write_exports
+    from greenscapes.pipeline.scenes import standing_as_design
     from greenscapes.report.convergence import convergence_picture
     from greenscapes.report.evaluate_pictures import evaluate_pictures
     from greenscapes.report.page import write_report
@@ -153,7 +156,9 @@ def run_design(
     propose = request.propose
     made = make_proposals(path, lot, propose, config, warn, progress, check)
     loaded, built = made.loaded, made.built[0]
-    prior = built.scene
+    prior, field_ = built.scene, RepairField.from_masks(loaded.masks)
+    if propose.prior not in (None, RANDOM_PRIOR):  # the mapped (or inventory) trees are the design
+        prior, field_ = standing_as_design(prior, loaded)
     key = _run_key(request, config, sha256_file(loaded.site.source))
     checkpoint = _checkpoint_dir(out_dir)
     eval_config = EvaluatorConfig()
@@ -162,7 +167,6 @@ def run_design(
         evaluator.anchor(prior)  # as every worker does (parallel._Worker)
         prior_result = evaluator.evaluate(prior)
         info["detail"] = f"{len(prior)} plants"
-    field_ = RepairField.from_masks(loaded.masks)
     encoding = Encoding.of(prior, field_)
     objective = request.objective
     prior_metrics = dict(prior_result.values)

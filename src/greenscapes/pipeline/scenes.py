@@ -3,12 +3,14 @@ into one scene; and a named style's scene in one call (for benchmarks and tests)
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from greenscapes.layout.repair import RepairField, RepairResult, Standing, repair
+from greenscapes.layout.repair import RepairField, RepairResult, Standing, repair, violations
 from greenscapes.pipeline.site import LoadedSite
 from greenscapes.scene import MAX_SCALE, MIN_SCALE, Scene, StaticScene, build_scene, draw_species
-from greenscapes.site.raster import conditioning_image
+from greenscapes.site.raster import conditioning_image, rasterize_site
 
 
 def repaired_scene(
@@ -63,3 +65,29 @@ def style_scene(loaded: LoadedSite, style: str, seed: int = 0, repaired: bool = 
     if repaired:
         return repaired_scene(loaded, static, xy, radius, cls, seed, RepairField.from_masks(masks))[0]
     return build_scene(xy, radius, cls, static, seed=seed)
+
+
+def standing_as_design(scene: Scene, loaded: LoadedSite) -> tuple[Scene, RepairField]:
+    """The standing trees of a ``--prior existing`` (or inventory) scene as design plants, so that
+    the refinement scales them and swaps their species at their mapped positions, as the method's
+    paper refines its real park; and the repair field they are checked on, the lot rasterised
+    without the standing crowns carved out of the planting mask (they are what is refined now).
+
+    A tree that breaks one of the repair's rules as it stands (a centre off the planting mask, a
+    trunk footprint over a path or a wall, two mapped crowns closer than the spacing) has no
+    feasible size box and stays standing as it is; that is repeated against the trees it leaves
+    standing until every design tree keeps the rules.
+    """
+    field = RepairField.from_masks(rasterize_site(loaded.site, loaded.config))
+    design = scene.existing.copy()
+    radius = scene.crown_radius_m()
+    while design.any():
+        kept = ~design
+        standing = Standing(scene.xy_m[kept], radius[kept], scene.cls[kept])
+        bad = (
+            violations(scene.xy_m[design], radius[design], scene.cls[design], field, standing=standing) != ""
+        )
+        if not bad.any():
+            break
+        design[np.flatnonzero(design)[bad]] = False
+    return dataclasses.replace(scene, existing=scene.existing & ~design), field
