@@ -251,6 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
     design.add_argument("--workers", type=_count("--workers"), help="worker processes (default: every core)")
     design.add_argument("--scheduler", help="address of a running Dask scheduler (with --executor dask)")
     design.add_argument("--resume", type=Path, help="continue the killed run whose --out this is")
+    _add_batch_parser(sub, common, existing)
     evaluate = sub.add_parser(
         "evaluate",
         parents=[common, writes],
@@ -314,6 +315,86 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--out", type=Path, required=True, help="output folder")
     show.add_argument("--seed", type=_seed, default=0, help="mesh seed (default: %(default)s)")
     return parser
+
+
+def _add_batch_parser(sub: Any, common: argparse.ArgumentParser, existing: argparse.ArgumentParser) -> None:
+    """``greenscapes batch``: every lot of a district."""
+    from greenscapes.batch.lots import DEFAULT_LOT_TAGS, DEFAULT_MIN_AREA_M2
+    from greenscapes.batch.task import BATCH_RESOLUTION_M, PLACEMENT_MARGIN_M
+
+    batch = sub.add_parser(
+        "batch",
+        parents=[common, existing],
+        help="design every lot of a district (parks, gardens, grass) on Dask; resumable",
+    )
+    batch.add_argument("file", type=Path, help="the district's OSM file (PBF, XML) or GeoJSON, read once")
+    batch.add_argument("--lots", default=DEFAULT_LOT_TAGS,
+                       help="tags of the lots, key=value,… (default: %(default)s)")  # fmt: skip
+    batch.add_argument("--bbox", help="W,S,E,N [°]: only lots whose inside point lies in it")
+    batch.add_argument("--min-area", type=float, default=DEFAULT_MIN_AREA_M2,
+                       help="smallest lot [m²] (default: %(default)s)")  # fmt: skip
+    batch.add_argument("--prompt", default="", help="the design strategy of every lot")
+    batch.add_argument(
+        "--seed", type=_seed, default=0, help="batch seed; each lot's comes from it and its id"
+    )
+    batch.add_argument("--density", type=_factor("--density"), help="density factor over the style's own")
+    batch.add_argument(
+        "--spacing", type=_positive("--spacing"), help="in-row spacing of tree rows and grids [m]"
+    )
+    batch.add_argument("--mix", help="class mix, e.g. large_tree=0.5,small_tree=0.3,shrub=0.2")
+    batch.add_argument(
+        "--preset", default="targets", help="objective preset of the refinement (default: %(default)s)"
+    )
+    batch.add_argument("--refine", action=argparse.BooleanOptionalAction, default=True,
+                       help="score and refine every lot (design), or --no-refine: place and repair "
+                       "only")  # fmt: skip
+    batch.add_argument("--generations", type=_count("--generations"), default=100,
+                       help="CMA-ES generations G per lot (default: %(default)s)")  # fmt: skip
+    where = batch.add_mutually_exclusive_group()
+    where.add_argument(
+        "--scheduler", help="address of a running Dask scheduler (workers must see FILE and --out)"
+    )
+    where.add_argument(
+        "--workers", type=_count("--workers"), help="LocalCluster worker processes (default: every core)"
+    )
+    batch.add_argument("--resolution", type=_positive("--resolution"), default=BATCH_RESOLUTION_M,
+                       help="metres per pixel of every lot (default: %(default)s)")  # fmt: skip
+    batch.add_argument("--margin", type=_non_negative,
+                       help=f"context kept around each lot [m] (default: {SiteConfig().margin_m:g} with "
+                       f"refinement, {PLACEMENT_MARGIN_M:g} without)")  # fmt: skip
+    batch.add_argument("--map-metric", default="plants_per_ha",
+                       help="what colours the lots of city_map.png: plants_per_ha or a summary.csv "
+                       "column")  # fmt: skip
+    batch.add_argument("--out", type=Path, required=True, help="output folder (a rerun into it resumes)")
+
+
+def _batch(args: argparse.Namespace, progress: Any) -> int:
+    from greenscapes.batch.lots import LotQuery
+    from greenscapes.batch.runner import ClusterSpec, run_batch
+    from greenscapes.batch.task import PLACEMENT_MARGIN_M, BatchRequest
+    from greenscapes.layout.styles import parse_mix
+
+    query = LotQuery.parse(args.lots, args.bbox, args.min_area)
+    request = BatchRequest(prompt=args.prompt, seed=args.seed, refine=args.refine, preset=args.preset,
+                           generations=args.generations, density_factor=args.density, spacing_m=args.spacing,
+                           mix=parse_mix(args.mix) if args.mix else None)  # fmt: skip
+    margin_m = (
+        args.margin
+        if args.margin is not None
+        else SiteConfig().margin_m
+        if args.refine
+        else PLACEMENT_MARGIN_M
+    )
+    config = SiteConfig(margin_m=margin_m, resolution_m=args.resolution, existing_trees=args.existing)
+    result = run_batch(args.file, query, request, args.out, config, ClusterSpec(args.scheduler, args.workers),
+                       args.map_metric, progress)  # fmt: skip
+    if not args.quiet:
+        t = result["timings_s"]
+        print(f"{result['lots']} lots: {result['done']} done ({result['resumed']} from a previous run), "
+              f"{result['failed']} failed, {result['skipped']} skipped; {result['plants']:,} plants in "
+              f"{t['total']:.1f} s (cluster start {t['cluster_start']:.1f} s apart)")  # fmt: skip
+        print(f"wrote {args.out}")
+    return 0
 
 
 def _print_species(as_json: bool) -> None:
@@ -448,6 +529,8 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     if args.command == "design":
         return _design(args, progress)
+    if args.command == "batch":
+        return _batch(args, progress)
     if args.command == "presets":
         from greenscapes.optimize.objective import presets
 

@@ -54,7 +54,8 @@ GROUND_CLASSES: tuple[str, ...] = (
 )  # fmt: skip
 #: Height step between ground classes [m]: class rank r in REGION_CLASSES lies at r·step.
 GROUND_STEP_M = 0.003
-_MATERIAL = {
+#: The one material of every primitive: non-metallic, rough, double-sided, white × COLOR_0.
+MATERIAL = {
     "name": "vertex_colour",
     "pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0,
                              "roughnessFactor": 1.0},
@@ -88,7 +89,7 @@ def scene_to_trimesh(scene: Scene, mesh_seed: int = 0) -> trimesh.Scene:
     for j in np.unique(scene.species):
         slug = library.species[j].slug
         mesh = tree_mesh(library.species[j].form(), mesh_seed)
-        out.geometry[slug] = _gltf_mesh(mesh, _face_to_vertex_rgba(mesh))
+        out.geometry[slug] = gltf_mesh(mesh, face_to_vertex_rgba(mesh))
         for i in np.flatnonzero(scene.species == j):
             (x_m, y_m), (s_xy, s_z) = scene.xy_m[i], scene.scale[i]
             matrix = np.diag([s_xy, s_z, s_xy, 1.0])
@@ -124,7 +125,7 @@ def _extras(site: Site) -> dict[str, Any]:
 def _postprocess(tree: dict[str, Any]) -> None:
     """glTF post-processing: one vertex-coloured material for every primitive, and the targets of
     the vertex and index buffer views (the validator hints at their absence)."""
-    tree["materials"] = [_MATERIAL]
+    tree["materials"] = [MATERIAL]
     accessors, views = tree.get("accessors", []), tree.get("bufferViews", [])
     for mesh in tree.get("meshes", []):
         for primitive in mesh["primitives"]:
@@ -134,7 +135,7 @@ def _postprocess(tree: dict[str, Any]) -> None:
             views[accessors[primitive["indices"]]["bufferView"]]["target"] = _ELEMENT_ARRAY_BUFFER
 
 
-def _face_to_vertex_rgba(mesh: trimesh.Trimesh) -> np.ndarray:
+def face_to_vertex_rgba(mesh: trimesh.Trimesh) -> np.ndarray:
     """(v, 4) vertex colours from the face colours; exact as a tree mesh's vertex lies on faces of
     one colour only (a leaf card or the trunk)."""
     visual = mesh.visual
@@ -144,7 +145,7 @@ def _face_to_vertex_rgba(mesh: trimesh.Trimesh) -> np.ndarray:
     return rgba
 
 
-def _gltf_mesh(
+def gltf_mesh(
     mesh: trimesh.Trimesh, rgba: np.ndarray, metadata: dict[str, Any] | None = None
 ) -> trimesh.Trimesh:
     """A local z-up mesh in glTF axes with vertex colours ``rgba``, (v, 4) or one (4,) for all."""
@@ -157,7 +158,8 @@ def _gltf_mesh(
     )
 
 
-def _rgba(cls: str) -> np.ndarray:
+def class_rgba(cls: str) -> np.ndarray:
+    """The RGBA8 colour of a palette class (opaque)."""
     return np.array([*PALETTE_RGB[cls], 255], dtype=np.uint8)
 
 
@@ -171,12 +173,12 @@ def _context_meshes(site: Site) -> list[tuple[str, trimesh.Trimesh]]:
         area = shapely.intersection(shapely.union_all(parts), box)
         if area.area > 0:
             z_m = GROUND_STEP_M * REGION_CLASSES.index(cls)
-            out.append((f"ground_{cls}", _gltf_mesh(_flat(area, z_m), _rgba(cls))))
+            out.append((f"ground_{cls}", gltf_mesh(flat_mesh(area, z_m), class_rgba(cls))))
     for k, r in enumerate(site.regions_of("building")):
         if r.height_m and r.footprint.area > 0:
             mesh = _extrude(r.footprint, r.height_m)
             meta = {"ref": r.ref, "height_m": float(r.height_m)}
-            out.append((f"building_{k}", _gltf_mesh(mesh, _rgba("building"), meta)))
+            out.append((f"building_{k}", gltf_mesh(mesh, class_rgba("building"), meta)))
     return out
 
 
@@ -195,7 +197,7 @@ def _at(xy: np.ndarray, z_m: float) -> np.ndarray:
     return np.concatenate([xy, np.full((*xy.shape[:-1], 1), z_m)], axis=-1)
 
 
-def _flat(area: BaseGeometry, z_m: float) -> trimesh.Trimesh:
+def flat_mesh(area: BaseGeometry, z_m: float) -> trimesh.Trimesh:
     """Upward-facing triangulation of a polygonal area at height ``z_m`` [m], local frame."""
     return trimesh.Trimesh(**trimesh.triangles.to_kwargs(_at(_triangles_xy(area), z_m)))
 

@@ -68,8 +68,12 @@ def _write_layer(
 
 def write_gpkg(scene: Scene, path: Path) -> None:
     """Write the ``plants`` and ``crowns`` layers (module docstring) into the GeoPackage ``path``."""
-    crs = scene.static.site.frame.crs
-    table = inventory_table(scene)
+    write_inventory_gpkg(inventory_table(scene), scene.static.site.frame.crs, path)
+
+
+def write_inventory_gpkg(table: pd.DataFrame, crs: str, path: Path) -> None:
+    """The layers of an inventory ``table`` (:func:`~greenscapes.export.inventory.inventory_table`'s
+    columns, and any others, e.g. a district's ``lot_id``) whose ``x_m``, ``y_m`` are in ``crs``."""
     xy = table[["x_m", "y_m"]].to_numpy(dtype=float)
     ellipses = crown_ellipses(xy, 0.5 * table["crown_width_ew_m"].to_numpy(),
                               0.5 * table["crown_width_ns_m"].to_numpy())  # fmt: skip

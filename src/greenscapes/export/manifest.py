@@ -44,6 +44,7 @@ def _config_dict(config: Any) -> Any:
     return config
 
 
+@lru_cache(maxsize=1)
 def _versions() -> dict[str, str]:
     out = {"greenscapes": __version__, "python": platform.python_version()}
     for name in _PACKAGES:
@@ -61,5 +62,5 @@ def manifest(command: str, config: Any, inputs: list[Path], seed: int | None = N
         "seed": seed,
         "config": _config_dict(config),
         "inputs": [{"path": str(p), "sha256": sha256_file(p)} for p in inputs],
-        "versions": _versions(),
+        "versions": dict(_versions()),
     }

@@ -90,7 +90,15 @@ def _irregular(
 
 
 def propose(ctx: SiteContext, base_image: np.ndarray, style: Style, seed: int) -> Proposal:
-    """Run the style's layers on the site and paint the result onto ``base_image``."""
+    """Run the style's layers on the site (:func:`place`) and paint the result onto ``base_image``."""
+    truth, counts = place(ctx, style, seed)
+    return Proposal(paint(base_image, ctx.editable, truth), truth, style, seed, counts)
+
+
+def place(ctx: SiteContext, style: Style, seed: int) -> tuple[Instances, tuple[tuple[str, int], ...]]:
+    """The style's instances on the site (the truth a proposal paints) and, per layer in template
+    order, (layer kind, plants it added): the placement without the painting (``greenscapes
+    batch --no-refine`` plants from it directly)."""
     streams = np.random.SeedSequence(seed).spawn(len(style.layers))
     max_r = max(hi for _, hi in style.sizes_m.values())
     max_r = max(max_r, *(float(np.max(lyr.params.get("radius_m", 0))) for lyr in style.layers))
@@ -128,5 +136,4 @@ def propose(ctx: SiteContext, base_image: np.ndarray, style: Style, seed: int) -
         if "min_run" in params:
             added -= placer.prune_groups(first, int(params["min_run"]))
         counts.append((layer.kind, added))
-    truth = placer.instances()
-    return Proposal(paint(base_image, ctx.editable, truth), truth, style, seed, tuple(counts))
+    return placer.instances(), tuple(counts)

@@ -37,6 +37,7 @@ from greenscapes.optimize.objective import Objective
 from greenscapes.optimize.refine import RefineConfig
 from greenscapes.pipeline.propose import ProposeRequest, make_proposals, write_proposals
 from greenscapes.progress import QUIET, Progress
+from greenscapes.site.features import ReadResult
 
 #: Bumped when the checkpoint's content changes meaning.
 _CHECKPOINT_VERSION = 1
@@ -126,8 +127,10 @@ def run_design(
     resume: Path | None = None,
     progress: Progress = QUIET,
     warn: Callable[[str], None] | None = None,
+    features: ReadResult | None = None,
 ) -> dict[str, Any]:
-    """``greenscapes design`` (module docstring); returns metrics.json's record."""
+    """``greenscapes design`` (module docstring); returns metrics.json's record. ``features``: the
+    site's features already read (``greenscapes batch``; see :func:`~.site.load_site`)."""
     from greenscapes.evaluate import Evaluator, EvaluatorConfig
     from greenscapes.export.geojson import layout_features, write_feature_collection
     from greenscapes.export.gltf import write_scene_glb
@@ -151,7 +154,7 @@ def run_design(
         check_output_dir(out_dir, "design", overwrite or resume is not None)
 
     propose = request.propose
-    made = make_proposals(path, lot, propose, config, warn, progress, check)
+    made = make_proposals(path, lot, propose, config, warn, progress, check, features)
     loaded, built = made.loaded, made.built[0]
     prior = built.scene
     key = _run_key(request, config, sha256_file(loaded.site.source))

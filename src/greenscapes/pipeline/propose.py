@@ -31,6 +31,7 @@ if TYPE_CHECKING:
     from greenscapes.layout.styles import Resolution as StyleResolution
     from greenscapes.layout.vlm_config import Backend
     from greenscapes.scene import Scene
+    from greenscapes.site.features import ReadResult
     from greenscapes.viewpoint import Viewpoints
 
 
@@ -329,10 +330,11 @@ def make_proposals(
     warn: Callable[[str], None] | None = None,
     progress: Progress = QUIET,
     check: Callable[[], None] | None = None,
+    features: ReadResult | None = None,
 ) -> Proposals:
     """Check the request, read the site and the inputs, propose and repair (``propose`` and
     ``design`` alike). ``check`` runs the caller's own checks after the request's and before the
-    site is read."""
+    site is read; ``features``: the site's features already read (:func:`load_site`)."""
     from greenscapes.layout.repair import RepairField
     from greenscapes.layout.styles import resolve_style
     from greenscapes.layout.viewpoints import choose_viewpoints
@@ -347,7 +349,7 @@ def make_proposals(
         resolution = resolve_style(request.prompt, request.density_factor, request.spacing_m, request.mix)
     inventory = Path(request.prior) if request.prior not in (None, "existing", RANDOM_PRIOR) else None
     with progress.step("site and inputs read") as info:  # every input is checked in this step
-        loaded = load_site(path, lot, config, inventory)
+        loaded = load_site(path, lot, config, inventory, features)
         base = conditioning_image(loaded.masks)
         given = None if resolution else [_given_instances(request, loaded, base)]
         info["detail"] = loaded.describe()

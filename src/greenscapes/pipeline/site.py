@@ -18,6 +18,7 @@ from greenscapes.layout.context import SiteContext, build_context
 from greenscapes.layout.existing import ExistingInstances, inventory_trees, standing_trees
 from greenscapes.plants.species import load_library
 from greenscapes.progress import QUIET, Progress
+from greenscapes.site.features import ReadResult
 from greenscapes.site.lot import LotSpec
 from greenscapes.site.raster import Masks, conditioning_image, rasterize_site
 from greenscapes.site.read import read_site_features
@@ -68,10 +69,17 @@ class LoadedSite:
 
 
 def load_site(
-    path: Path | None, lot: str | None, config: SiteConfig, inventory: Path | None = None
+    path: Path | None,
+    lot: str | None,
+    config: SiteConfig,
+    inventory: Path | None = None,
+    features: ReadResult | None = None,
 ) -> LoadedSite:
     """Read ``path`` (the demo site when ``None``), choose the lot, find its standing trees (the
     mapped ones, or those of a tree ``inventory`` file instead), rasterise it.
+
+    ``features``: the features of ``path`` around the lot, already read (``greenscapes batch``
+    reads a district once and cuts each lot's window from it); the file is then not read again.
 
     Raises
     ------
@@ -83,7 +91,8 @@ def load_site(
     if path is None:
         path, lot = DEMO_SITE, lot or DEMO_LOT
     spec = LotSpec.parse(lot)
-    site = build_site(read_site_features(path, spec, config.margin_m), spec, config)
+    read = read_site_features(path, spec, config.margin_m) if features is None else features
+    site = build_site(read, spec, config)
     lib = load_library()
     existing = standing_trees(site, lib) if inventory is None else inventory_trees(inventory, site, lib)
     if config.existing_trees == "ignore":

@@ -101,15 +101,15 @@ def read_window(path: Path, spec: LotSpec, margin_m: float) -> ReadResult:
             reader = _Reader(pbf, Path(tmp))
             lot = reader.locate_lot(spec)
             window = reader.window_objects(
-                *(_box_deg(lot.geometry, margin_m, pad) for pad in (WINDOW_PAD_M, OUTER_PAD_M))
+                *(site_box_deg(lot.geometry, margin_m, pad) for pad in (WINDOW_PAD_M, OUTER_PAD_M))
             )
-            result = reader.read(_reaching(window, _box_deg(lot.geometry, margin_m, KEEP_PAD_M)))
+            result = reader.read(_reaching(window, site_box_deg(lot.geometry, margin_m, KEEP_PAD_M)))
     except (UnsupportedPbfError, RuntimeError):
         return read_osm(path, "pbf")
     return ReadResult(path=path, features=result.features, warnings=result.warnings)
 
 
-def _box_deg(lot: BaseGeometry, margin_m: float, pad_m: float) -> Box:
+def site_box_deg(lot: BaseGeometry, margin_m: float, pad_m: float) -> Box:
     """(min lon, min lat, max lon, max lat) of the site box of ``lot``, widened by ``pad_m``."""
     frame, _, bounds_m = site_frame(lot, margin_m)
     edges = shapely.segmentize(shapely.box(*bounds_m), _EDGE_STEP_M)

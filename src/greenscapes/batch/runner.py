@@ -1,0 +1,317 @@
+"""``greenscapes batch``: every lot of a district designed on Dask, resumable and fault tolerant.
+
+1. Every check first (the dask extra, the file, ``--out``, the preset, the style options, the map
+   metric), so a bad input is one line and nothing is written.
+2. The file is read once (:func:`~greenscapes.site.read.read_features`) and the lots selected
+   (:func:`~greenscapes.batch.lots.select_lots`); each lot's window of features is cut from the
+   one read (:class:`~greenscapes.site.read.FeatureIndex`).
+3. The cluster: a ``distributed`` LocalCluster of ``workers`` single-threaded processes (default:
+   every core), or the running scheduler at ``scheduler`` (its workers must see the file and
+   ``--out`` at the same paths). Each worker warms up before the lots start
+   (:func:`~greenscapes.batch.task.warm_up`: imports, the species library, the compiled kernels),
+   counted in the cluster start, which is timed apart from the lots.
+4. One task per lot (:func:`~greenscapes.batch.task.run_lot`), seeded from (lot id, seed); a lot
+   whose folder holds a finished record of the same key
+   (:func:`~greenscapes.batch.keys.finished_record`) is not designed again. A worker that dies
+   takes its task with it; the scheduler runs it again on another worker (tasks are idempotent).
+   A task that kills its worker every time is failed after distributed's ``allowed-failures``.
+5. The merged outputs (:mod:`~greenscapes.batch.merge`, :mod:`~greenscapes.batch.city_scene`,
+   :mod:`~greenscapes.batch.city_map`) are rebuilt from the lot folders in lot order, each file
+   written whole by one rename.
+
+Output folder::
+
+    manifest.json   command, configuration, input file hash, versions, the lot query
+    summary.csv     one row per lot: id, name, area, status and reason, plants per class,
+                    metrics prior (and refined), wall time
+    layout.geojson  every plant of the district, with its lot_id
+    scene.glb       the district's plants by instancing (EXT_mesh_gpu_instancing), lots as grass
+    city_map.png    lots coloured by --map-metric, plants drawn
+    exports/        inventory.csv and plants.gpkg of the district
+    lots/way-ID/    each lot's folder: with refinement the ``greenscapes design`` folder, without
+                    it layout.geojson, metrics.json, exports/inventory.csv, manifest.json; and the
+                    resume record batch_lot.json
+"""
+
+from __future__ import annotations
+
+import os
+import time
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from greenscapes.batch.keys import finished_record, lot_key, lot_seed
+from greenscapes.batch.lots import LotChoice, LotQuery, district_frame, lot_folder_name, select_lots
+from greenscapes.batch.task import DONE, FAILED, SKIPPED, BatchRequest, LotTask, run_lot, warm_up
+from greenscapes.config import SiteConfig
+from greenscapes.errors import ConfigError, InputError
+from greenscapes.export.outdir import check_output_dir, write_json
+from greenscapes.progress import QUIET, Progress
+
+#: The batch's command in its manifest.
+COMMAND = "batch"
+#: The lot folders' parent in ``--out``.
+LOTS_DIR = "lots"
+
+
+@dataclass(frozen=True)
+class ClusterSpec:
+    """Where the lots run: the running scheduler at ``scheduler``, else a LocalCluster of
+    ``workers`` processes (None: one per core)."""
+
+    scheduler: str | None = None
+    workers: int | None = None
+
+
+def _check_dask() -> None:
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise ConfigError("greenscapes batch needs the dask extra: pip install 'greenscapes[dask]'") from None
+
+
+def _check(path: Path, request: BatchRequest, out_dir: Path, map_metric: str) -> None:
+    """Everything that can be checked before the file is read (module docstring, step 1)."""
+    from greenscapes.batch.city_map import DEFAULT_MAP_METRIC
+    from greenscapes.batch.merge import summary_columns
+    from greenscapes.layout.styles import resolve_style
+    from greenscapes.optimize.objective import preset
+
+    _check_dask()
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
+    if not path.is_file():
+        raise InputError(f"{path}: not a file")
+    check_output_dir(out_dir, COMMAND)
+    if not request.prompt.strip():
+        raise ConfigError("batch: give --prompt, the design strategy of every lot")
+    resolve_style(request.prompt, request.density_factor, request.spacing_m, request.mix)
+    if request.refine:
+        preset(request.preset)
+    columns = summary_columns(request.refine)
+    if map_metric != DEFAULT_MAP_METRIC and map_metric not in columns[columns.index("plants") : -1]:
+        numeric = columns[columns.index("plants") : -1]
+        raise ConfigError(f"--map-metric {map_metric!r}: choose {DEFAULT_MAP_METRIC} or a column of "
+                          f"summary.csv: {', '.join(numeric)}")  # fmt: skip
+
+
+@contextmanager
+def _client(spec: ClusterSpec, progress: Progress) -> Iterator[Any]:
+    """A ``distributed`` client of a new LocalCluster or of the scheduler ``spec`` names."""
+    import importlib.util
+
+    from distributed import Client, LocalCluster
+
+    cluster = None
+    served = True  # a running scheduler says itself whether it serves one
+    try:
+        if spec.scheduler is None:
+            served = importlib.util.find_spec("bokeh") is not None
+            cluster = LocalCluster(n_workers=spec.workers or os.cpu_count() or 1, threads_per_worker=1,
+                                   processes=True, dashboard_address=":0")  # fmt: skip
+            client = Client(cluster)
+        else:
+            client = Client(spec.scheduler, timeout="10s")
+    except (OSError, TimeoutError) as exc:
+        if cluster is not None:
+            cluster.close()
+        raise ConfigError(f"--scheduler {spec.scheduler}: cannot reach the Dask scheduler ({exc})") from None
+    try:
+        link = client.dashboard_link if served else None
+        progress.line(
+            f"Dask dashboard at {link}" if link else "Dask dashboard not served (pip install bokeh)"
+        )
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_batch(
+    path: Path,
+    query: LotQuery,
+    request: BatchRequest,
+    out_dir: Path,
+    config: SiteConfig,
+    cluster: ClusterSpec | None = None,
+    map_metric: str = "plants_per_ha",
+    progress: Progress = QUIET,
+) -> dict[str, Any]:
+    """``greenscapes batch`` (module docstring).
+
+    Returns
+    -------
+    dict
+        ``lots`` (selected), ``designed`` (run now), ``resumed`` (finished before), ``done``,
+        ``failed``, ``skipped``, ``plants``, ``rows`` (summary.csv's rows) and ``timings_s``
+        (``read``, ``cluster_start``, ``lots``, ``merge``, ``total`` without the cluster start),
+        ``lot_stages_s`` (wall time per stage summed over the lots designed now).
+
+    Raises
+    ------
+    InputError
+        The file is missing or unreadable, or no lot matches.
+    ConfigError, OutputError
+        A bad option, an unreachable scheduler, an ``--out`` that cannot be written.
+    """
+    from greenscapes.export.manifest import manifest, sha256_file
+    from greenscapes.site.read import FeatureIndex, read_features
+
+    t_start = time.perf_counter()
+    _check(path, request, out_dir, map_metric)
+    timings: dict[str, float] = {}
+    with progress.step("district read") as info:
+        read = read_features(path)
+        choices = select_lots(read, query)
+        index = FeatureIndex(read)
+        info["detail"] = f"{len(read.features)} features, {len(choices)} lots"
+    timings["read"] = time.perf_counter() - t_start
+    sha = sha256_file(path)
+    configuration = {"request": request.to_json(), "site": repr(config)}
+    lots_dir = out_dir / LOTS_DIR
+    tasks, records = [], {}
+    for choice in choices:
+        if choice.skipped:
+            continue
+        key = lot_key(sha, choice.lot_id, configuration)
+        folder = lots_dir / lot_folder_name(choice.lot_id)
+        done = finished_record(folder, key)
+        if done is not None:
+            records[choice.lot_id] = done
+            continue
+        window = index.window(choice.feature.geometry, config.margin_m)
+        seed = lot_seed(choice.lot_id, request.seed)
+        tasks.append(LotTask(choice.lot_id, choice.name, window, request, config, seed, folder, key))
+    t0 = time.perf_counter()
+    with _client(cluster or ClusterSpec(), progress) as client:
+        client.run(warm_up)
+        timings["cluster_start"] = time.perf_counter() - t0
+        record = manifest(COMMAND, {"request": request.to_json(), "site": config}, [path], seed=request.seed)
+        record["lots"] = {"query": query.describe(), "selected": len(choices)}
+        out_dir.mkdir(parents=True, exist_ok=True)
+        write_json(out_dir / "manifest.json", record)  # first: the folder is a batch's from now on
+        t_lots = time.perf_counter()
+        records |= _run_tasks(client, tasks, len(records), progress)
+        timings["lots"] = time.perf_counter() - t_lots
+    _remove_stale_staging(lots_dir)
+    t_merge = time.perf_counter()
+    rows = _rows(choices, records)
+    with progress.step("district outputs merged"):
+        plants = _merge(
+            out_dir, choices, rows, request, map_metric, {"file": str(path.resolve()), "sha256": sha}
+        )
+    timings["merge"] = time.perf_counter() - t_merge
+    timings["total"] = time.perf_counter() - t_start - timings["cluster_start"]
+    counts = {status: sum(r["status"] == status for r in rows) for status in (DONE, FAILED, SKIPPED)}
+    stages: dict[str, float] = {}
+    for task in tasks:
+        for name, seconds in records[task.lot_id].get("stages_s", {}).items():
+            stages[name] = stages.get(name, 0.0) + seconds
+    resumed = len(choices) - len(tasks) - counts[SKIPPED]
+    return {"lots": len(choices), "designed": len(tasks), "resumed": resumed, **counts, "plants": plants,
+            "rows": rows, "timings_s": timings, "lot_stages_s": stages}  # fmt: skip
+
+
+def _run_tasks(
+    client: Any, tasks: list[LotTask], resumed: int, progress: Progress
+) -> dict[str, dict[str, Any]]:
+    """Run the lots' tasks; returns lot id → record. A task lost with its workers more often than
+    distributed allows is failed with the scheduler's reason (and not recorded: a rerun tries it)."""
+    from distributed import as_completed
+
+    total = resumed + len(tasks)
+    token = uuid.uuid4().hex[:8]
+    futures = {client.submit(run_lot, task, key=f"greenscapes-{lot_folder_name(task.lot_id)}-{token}",
+                             pure=False): task for task in tasks}  # fmt: skip
+    records: dict[str, dict[str, Any]] = {}
+    failed = 0
+    with progress.bar("lots", total, resumed) as update:
+        for future in as_completed(futures):
+            task = futures[future]
+            try:
+                record = future.result()
+            except Exception as exc:
+                reason = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+                record = {"key": None, "row": {"lot_id": task.lot_id, "name": task.name, "seed": task.seed,
+                                               "status": FAILED, "reason": reason}}  # fmt: skip
+            records[task.lot_id] = record
+            failed += record["row"]["status"] == FAILED
+            finished = resumed + len(records)
+            update(finished, f"{failed} failed, {len(tasks) - len(records)} running or queued")
+    return records
+
+
+def _remove_stale_staging(lots_dir: Path) -> None:
+    """Remove the staging and old folders that tasks killed with their workers left (hidden
+    ``.NAME.staging-*`` / ``.NAME.old-*`` beside the lot folders)."""
+    import shutil
+
+    for path in lots_dir.glob(".*"):
+        if ".staging-" in path.name or ".old-" in path.name:
+            shutil.rmtree(path, ignore_errors=True)
+
+
+def _rows(choices: list[LotChoice], records: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    """summary.csv's rows in lot order: a skipped lot's from its choice, the others' records'."""
+    rows = []
+    for choice in choices:
+        if choice.skipped:
+            rows.append({"lot_id": choice.lot_id, "name": choice.name, "area_m2": round(choice.area_m2, 1),
+                         "status": SKIPPED, "reason": choice.skipped})  # fmt: skip
+        else:
+            rows.append(records[choice.lot_id]["row"])
+    return rows
+
+
+def _merge(
+    out_dir: Path,
+    choices: list[LotChoice],
+    rows: list[dict[str, Any]],
+    request: BatchRequest,
+    map_metric: str,
+    source: dict[str, Any],
+) -> int:
+    """Write the merged outputs (module docstring, step 5); returns the number of plants."""
+    import json
+
+    from greenscapes.batch.city_map import city_map_picture
+    from greenscapes.batch.city_scene import city_scene_glb
+    from greenscapes.batch.merge import (
+        district_inventory,
+        merged_layout,
+        rows_csv,
+        summary_columns,
+        write_atomic,
+    )
+    from greenscapes.export.gpkg import GPKG_FILE, write_inventory_gpkg
+    from greenscapes.export.inventory import INVENTORY_FILE
+    from greenscapes.plants.species import load_library
+
+    done = [(c, r) for c, r in zip(choices, rows, strict=True) if r["status"] == DONE]
+    lot_dirs = [(c.lot_id, out_dir / LOTS_DIR / lot_folder_name(c.lot_id)) for c, _ in done]
+    frame = district_frame([c.feature.geometry for c in choices])
+    write_atomic(out_dir / "summary.csv", rows_csv(rows, summary_columns(request.refine)))
+    members = source | {"crs": frame.crs, "lots": [lot_id for lot_id, _ in lot_dirs]}
+    layout = merged_layout(lot_dirs, members)
+    write_atomic(out_dir / "layout.geojson", json.dumps(layout, indent=2, ensure_ascii=False) + "\n")
+    plants = layout["features"]
+    inventory = district_inventory(lot_dirs, frame)
+    exports = out_dir / "exports"
+    write_atomic(exports / INVENTORY_FILE, inventory.to_csv(index=False, lineterminator="\n"))
+    staging = exports / f".staging.{GPKG_FILE}"
+    staging.unlink(missing_ok=True)
+    if len(inventory):
+        write_inventory_gpkg(inventory, frame.crs, staging)
+        os.replace(staging, exports / GPKG_FILE)
+    glb = city_scene_glb(plants, [c.feature.geometry for c, _ in done], frame, load_library())
+    write_atomic(out_dir / "scene.glb", glb)
+    picture = out_dir / ".city_map.staging.png"
+    city_map_picture([(r, c.feature.geometry) for c, r in zip(choices, rows, strict=True)], plants, frame,
+                     map_metric, picture)  # fmt: skip
+    os.replace(picture, out_dir / "city_map.png")
+    return len(plants)
