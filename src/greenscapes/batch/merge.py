@@ -8,10 +8,16 @@ measurement (a resumed lot keeps the time of the run that designed it).
 
 - ``summary.csv``: one row per lot (:func:`summary_columns`);
 - ``layout.geojson``: every lot's plants (its ``layout.geojson`` features, each with a ``lot_id``
-  property), and the foreign member ``greenscapes_batch`` (the input file, its SHA-256, the lots);
+  property), and the foreign member ``greenscapes_batch`` (the input file, its SHA-256, the lots),
+  one feature a line (:func:`~greenscapes.export.geojson.feature_collection_text`);
 - ``exports/inventory.csv`` and ``exports/plants.gpkg``: the tree inventory of the district
   (:func:`~greenscapes.export.inventory.inventory_table`'s columns after ``lot_id``; ``tree_id``
   numbered through the district; ``x_m``, ``y_m`` in the district's UTM CRS).
+
+A lot placed in this run hands its features and its inventory table to the merge in memory
+(:data:`~greenscapes.batch.task.OUTPUTS`); a lot finished before is read from its folder
+(:func:`lot_outputs`), into the same values: JSON and the inventory's CSV (pandas reads
+floats back exactly) give back the floats they were written from, so both give the same bytes.
 """
 
 from __future__ import annotations
@@ -21,16 +27,17 @@ import io
 import os
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
-from greenscapes.evaluate import METRIC_KEYS
 from greenscapes.export.inventory import INVENTORY_FILE
 from greenscapes.geo import LocalFrame
 from greenscapes.plants.species import PLANT_CLASSES
 from greenscapes.site.geojson import load_json
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: Columns of summary.csv before the metrics.
 _LEAD = ("lot_id", "name", "area_m2", "status", "reason", "seed", "style", *PLANT_CLASSES, "plants",
@@ -44,6 +51,8 @@ def summary_columns(refine: bool) -> list[str]:
     refined, both costs and their ratio (refined / prior), the raster resolution; without it the
     biomass of the placement; last the lot's wall time ``wall_s`` [s]."""
     if refine:
+        from greenscapes.evaluate import METRIC_KEYS
+
         metrics = [f"{stage}_{key}" for stage in ("prior", "refined") for key in METRIC_KEYS]
         metrics += ["prior_cost", "refined_cost", "cost_ratio", "resolution_m"]
     else:
@@ -77,26 +86,30 @@ def write_atomic(path: Path, data: bytes | str) -> None:
     os.replace(tmp, path)
 
 
-def merged_layout(lot_dirs: list[tuple[str, Path]], members: dict[str, Any]) -> dict[str, Any]:
-    """The district's FeatureCollection of the lots' ``layout.geojson`` files, in the given order,
-    each feature with its ``lot_id`` first; ``members`` as the ``greenscapes_batch`` member."""
-    features = []
-    for lot_id, folder in lot_dirs:
-        for f in load_json(folder / "layout.geojson")["features"]:
-            features.append(f | {"properties": {"lot_id": lot_id, **f["properties"]}})
-    return {"type": "FeatureCollection", "greenscapes_batch": members, "features": features}
+def lot_outputs(folder: Path) -> dict[str, Any]:
+    """A finished placement lot's :data:`~greenscapes.batch.task.OUTPUTS` read from its folder:
+    its ``layout.geojson`` features and its ``exports/inventory.csv`` table."""
+    import pandas as pd
+
+    table = pd.read_csv(folder / "exports" / INVENTORY_FILE, keep_default_na=False, na_values=[""])
+    return {"layout": load_json(folder / "layout.geojson")["features"], "inventory": table}
 
 
-def district_inventory(lot_dirs: list[tuple[str, Path]], frame: LocalFrame) -> pd.DataFrame:
-    """The lots' ``exports/inventory.csv`` tables, in the given order, with ``lot_id`` first,
-    ``tree_id`` numbered 1 … N through the district and ``x_m``, ``y_m`` [m] in ``frame``'s UTM CRS
-    (from each plant's lon/lat: lots of one district may lie in other zones than its centre)."""
-    tables = []
-    for lot_id, folder in lot_dirs:
-        table = pd.read_csv(folder / "exports" / INVENTORY_FILE, keep_default_na=False, na_values=[""])
-        table.insert(0, "lot_id", lot_id)
-        tables.append(table)
+def merged_features(lots: list[tuple[str, list[dict[str, Any]]]]) -> list[dict[str, Any]]:
+    """The lots' ``layout.geojson`` features, in the given order, each with its ``lot_id`` first."""
+    return [f | {"properties": {"lot_id": lot_id, **f["properties"]}} for lot_id, features in lots
+            for f in features]  # fmt: skip
+
+
+def district_inventory(lots: list[tuple[str, pd.DataFrame]], frame: LocalFrame) -> pd.DataFrame:
+    """The lots' inventory tables, in the given order, with ``lot_id`` first, ``tree_id`` numbered
+    1 … N through the district and ``x_m``, ``y_m`` [m] in ``frame``'s UTM CRS (from each plant's
+    lon/lat: lots of one district may lie in other zones than its centre)."""
+    import pandas as pd
+
+    tables = [table.assign(lot_id=lot_id) for lot_id, table in lots]
     table = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame(columns=["lot_id"])
+    table = table[["lot_id", *(c for c in table.columns if c != "lot_id")]]
     if len(table):
         xy = frame.lonlat_to_local(table["lon_deg"].to_numpy(float), table["lat_deg"].to_numpy(float))
         table["x_m"] = np.round(xy[:, 0] + frame.origin_xy_m[0], 3)

@@ -8,16 +8,18 @@
 3. The cluster: a ``distributed`` LocalCluster of ``workers`` single-threaded processes (default:
    every core), or the running scheduler at ``scheduler`` (its workers must see the file and
    ``--out`` at the same paths). Each worker warms up before the lots start
-   (:func:`~greenscapes.batch.task.warm_up`: imports, the species library, the compiled kernels),
-   counted in the cluster start, which is timed apart from the lots.
+   (:func:`~greenscapes.batch.task.warm_up`: the batch's placement on the demo site, so imports,
+   the species library, the style's code paths and the compiled kernels), and the client imports
+   what the merge needs: both are counted in the cluster start, which is timed apart from the lots.
 4. One task per lot (:func:`~greenscapes.batch.task.run_lot`), seeded from (lot id, seed); a lot
    whose folder holds a finished record of the same key
    (:func:`~greenscapes.batch.keys.finished_record`) is not designed again. A worker that dies
    takes its task with it; the scheduler runs it again on another worker (tasks are idempotent).
    A task that kills its worker every time is failed after distributed's ``allowed-failures``.
 5. The merged outputs (:mod:`~greenscapes.batch.merge`, :mod:`~greenscapes.batch.city_scene`,
-   :mod:`~greenscapes.batch.city_map`) are rebuilt from the lot folders in lot order, each file
-   written whole by one rename.
+   :mod:`~greenscapes.batch.city_map`) are rebuilt in lot order from the lots' outputs (as the
+   tasks returned them, or read from the folders of lots finished before), each file written
+   whole by one rename.
 
 Output folder::
 
@@ -68,10 +70,20 @@ class ClusterSpec:
 
 
 def _check_dask() -> None:
-    try:
-        import distributed  # noqa: F401
-    except ImportError:
-        raise ConfigError("greenscapes batch needs the dask extra: pip install 'greenscapes[dask]'") from None
+    import importlib.util
+
+    if importlib.util.find_spec("distributed") is None:
+        raise ConfigError("greenscapes batch needs the dask extra: pip install 'greenscapes[dask]'")
+
+
+def _warm_up_client() -> None:
+    """Import what the client runs after the lots (the merge's pandas, matplotlib, glTF and
+    GeoPackage writers), counted in the cluster start as the workers' warm-up is."""
+    from greenscapes.batch import city_map, city_scene  # noqa: F401
+    from greenscapes.export import gpkg  # noqa: F401
+    from greenscapes.report.plots import pyplot
+
+    pyplot()
 
 
 def _check(path: Path, request: BatchRequest, out_dir: Path, map_metric: str) -> None:
@@ -106,6 +118,7 @@ def _client(spec: ClusterSpec, progress: Progress) -> Iterator[Any]:
 
     from distributed import Client, LocalCluster
 
+    _warm_up_client()
     cluster = None
     served = True  # a running scheduler says itself whether it serves one
     try:
@@ -189,7 +202,7 @@ def run_batch(
         tasks.append(LotTask(choice.lot_id, choice.name, window, request, config, seed, folder, key))
     t0 = time.perf_counter()
     with _client(cluster or ClusterSpec(), progress) as client:
-        client.run(warm_up)
+        client.run(warm_up, request, config)
         timings["cluster_start"] = time.perf_counter() - t0
         record = manifest(COMMAND, {"request": request.to_json(), "site": config}, [path], seed=request.seed)
         record["lots"] = {"query": query.describe(), "selected": len(choices)}
@@ -202,9 +215,8 @@ def run_batch(
     t_merge = time.perf_counter()
     rows = _rows(choices, records)
     with progress.step("district outputs merged"):
-        plants = _merge(
-            out_dir, choices, rows, request, map_metric, {"file": str(path.resolve()), "sha256": sha}
-        )
+        plants = _merge(out_dir, choices, rows, records, request, map_metric,
+                        {"file": str(path.resolve()), "sha256": sha})  # fmt: skip
     timings["merge"] = time.perf_counter() - t_merge
     timings["total"] = time.perf_counter() - t_start - timings["cluster_start"]
     counts = {status: sum(r["status"] == status for r in rows) for status in (DONE, FAILED, SKIPPED)}
@@ -272,37 +284,43 @@ def _merge(
     out_dir: Path,
     choices: list[LotChoice],
     rows: list[dict[str, Any]],
+    records: dict[str, dict[str, Any]],
     request: BatchRequest,
     map_metric: str,
     source: dict[str, Any],
 ) -> int:
-    """Write the merged outputs (module docstring, step 5); returns the number of plants."""
-    import json
-
+    """Write the merged outputs (module docstring, step 5) from the lots' ``records`` (with their
+    outputs when placed now); returns the number of plants."""
     from greenscapes.batch.city_map import city_map_picture
     from greenscapes.batch.city_scene import city_scene_glb
     from greenscapes.batch.merge import (
         district_inventory,
-        merged_layout,
+        lot_outputs,
+        merged_features,
         rows_csv,
         summary_columns,
         write_atomic,
     )
+    from greenscapes.batch.task import OUTPUTS
+    from greenscapes.export.geojson import feature_collection_text
     from greenscapes.export.gpkg import GPKG_FILE, write_inventory_gpkg
-    from greenscapes.export.inventory import INVENTORY_FILE
+    from greenscapes.export.inventory import INVENTORY_FILE, inventory_csv
     from greenscapes.plants.species import load_library
 
     done = [(c, r) for c, r in zip(choices, rows, strict=True) if r["status"] == DONE]
-    lot_dirs = [(c.lot_id, out_dir / LOTS_DIR / lot_folder_name(c.lot_id)) for c, _ in done]
+    outputs = []
+    for choice, _ in done:
+        record = records[choice.lot_id]
+        folder = out_dir / LOTS_DIR / lot_folder_name(choice.lot_id)
+        outputs.append((choice.lot_id, record if all(k in record for k in OUTPUTS) else lot_outputs(folder)))
     frame = district_frame([c.feature.geometry for c in choices])
     write_atomic(out_dir / "summary.csv", rows_csv(rows, summary_columns(request.refine)))
-    members = source | {"crs": frame.crs, "lots": [lot_id for lot_id, _ in lot_dirs]}
-    layout = merged_layout(lot_dirs, members)
-    write_atomic(out_dir / "layout.geojson", json.dumps(layout, indent=2, ensure_ascii=False) + "\n")
-    plants = layout["features"]
-    inventory = district_inventory(lot_dirs, frame)
+    members = source | {"crs": frame.crs, "lots": [lot_id for lot_id, _ in outputs]}
+    plants = merged_features([(lot_id, out["layout"]) for lot_id, out in outputs])
+    write_atomic(out_dir / "layout.geojson", feature_collection_text(plants, {"greenscapes_batch": members}))
+    inventory = district_inventory([(lot_id, out["inventory"]) for lot_id, out in outputs], frame)
     exports = out_dir / "exports"
-    write_atomic(exports / INVENTORY_FILE, inventory.to_csv(index=False, lineterminator="\n"))
+    write_atomic(exports / INVENTORY_FILE, inventory_csv(inventory))
     staging = exports / f".staging.{GPKG_FILE}"
     staging.unlink(missing_ok=True)
     if len(inventory):

@@ -49,6 +49,9 @@ from greenscapes.site.features import ReadResult
 DONE, FAILED, SKIPPED = "done", "failed", "skipped"
 #: The lot folder's command in its manifest (so that a rerun may replace it).
 LOT_COMMAND = "batch-lot"
+#: What a placement task returns beside its record: its ``layout.geojson`` features and its
+#: inventory table (:func:`~greenscapes.export.inventory.inventory_table`).
+OUTPUTS = ("layout", "inventory")
 #: A batch's default pixel size [m]: one resolution for every lot of a district (the single-lot
 #: default, lot + margin in 1024 px, would give a small lot 0.1 m pixels and a park 0.6 m).
 BATCH_RESOLUTION_M = 0.5
@@ -143,7 +146,9 @@ class _Clock:
 def run_lot(task: LotTask) -> dict[str, Any]:
     """Design one lot (module docstring); returns its record: ``row`` (its summary.csv fields:
     status, reason, plants per class, metrics, wall time ``wall_s``), ``stages_s`` (wall time per
-    stage) and ``key`` (None when nothing was recorded, so that a rerun tries again)."""
+    stage) and ``key`` (None when nothing was recorded, so that a rerun tries again); and, for a
+    lot placed now, its :data:`OUTPUTS`: the plants as its ``layout.geojson`` features and its
+    inventory table, which the merge takes as they are instead of reading the folder back."""
     from greenscapes.export.outdir import check_output_dir
 
     clock = _Clock()
@@ -151,7 +156,8 @@ def run_lot(task: LotTask) -> dict[str, Any]:
     try:
         check_output_dir(task.lot_dir, LOT_COMMAND, overwrite=True)
         if not task.request.refine:
-            return _record(task, _place(task, clock, base), clock, None)
+            row, outputs = _place(task, clock, base)
+            return _record(task, row, clock, None) | outputs
         row = base | {"status": DONE, "reason": ""} | _design(task, clock) | {"wall_s": clock.total_s()}
     except GreenscapesError as exc:
         row = base | {"status": FAILED, "reason": " ".join(str(exc).split()), "wall_s": clock.total_s()}
@@ -176,11 +182,11 @@ def _counts(cls: np.ndarray) -> dict[str, int]:
     return {c: int(np.count_nonzero(cls == i)) for i, c in enumerate(PLANT_CLASSES)}
 
 
-def _place(task: LotTask, clock: _Clock, base: dict[str, Any]) -> dict[str, Any]:
+def _place(task: LotTask, clock: _Clock, base: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     """Placement only (module docstring): writes the lot's folder, its record last; returns the
-    summary row (``base`` and the lot's fields)."""
+    summary row (``base`` and the lot's fields) and the :data:`OUTPUTS`."""
     from greenscapes.export.geojson import layout_features, write_feature_collection
-    from greenscapes.export.inventory import INVENTORY_FILE, write_inventory_csv
+    from greenscapes.export.inventory import INVENTORY_FILE, inventory_csv, inventory_table
     from greenscapes.export.manifest import manifest
     from greenscapes.layout.procedural import place
     from greenscapes.layout.repair import RepairField, Standing, violations
@@ -222,9 +228,11 @@ def _place(task: LotTask, clock: _Clock, base: dict[str, Any]) -> dict[str, Any]
            "prior_biomass_t_per_ha": round(biomass / 1000.0 / (site.lot_area_m2 / 1e4), 4)}  # fmt: skip
     with clock.stage("write"), staged_output(task.lot_dir, LOT_COMMAND, overwrite=True) as stage:
         binding = site_binding(loaded, task.lot_dir)
-        write_feature_collection(stage / "layout.geojson", layout_features(scene), {BINDING_KEY: binding})
+        features = layout_features(scene)
+        write_feature_collection(stage / "layout.geojson", features, {BINDING_KEY: binding})
         (stage / "exports").mkdir()
-        write_inventory_csv(scene, stage / "exports" / INVENTORY_FILE)
+        inventory = inventory_table(scene)
+        (stage / "exports" / INVENTORY_FILE).write_text(inventory_csv(inventory), encoding="utf-8")
         write_json(stage / "metrics.json", {"lot_id": task.lot_id, "name": task.name, "style": style.name,
                                             "layers": [list(x) for x in layers], "plants": counts,
                                             "repair": fixed.summary(),
@@ -236,7 +244,7 @@ def _place(task: LotTask, clock: _Clock, base: dict[str, Any]) -> dict[str, Any]
         write_json(stage / "manifest.json", record)
         row["wall_s"] = clock.total_s()
         write_record(stage, _record(task, row, clock, stage))
-    return row
+    return row, {"layout": features, "inventory": inventory}
 
 
 def _design(task: LotTask, clock: _Clock) -> dict[str, Any]:
@@ -285,26 +293,19 @@ def _style_name(task: LotTask) -> str:
     return resolve_style(request.prompt, request.density_factor, request.spacing_m, request.mix).style.name
 
 
-#: Pixel size [m] of the warm-up's site: coarse, since only the code paths matter.
-_WARM_UP_RESOLUTION_M = 2.0
+def warm_up(request: BatchRequest, config: SiteConfig) -> None:
+    """Place the embedded demo site with the batch's request (placement only) and configuration
+    into a temporary folder, deleted after: a worker then has imported the pipeline and the
+    writers, read the species library, run the style's code paths and loaded its compiled kernels
+    (numba's cache) before its first lot, so that a lot's wall time is its own."""
+    import dataclasses
+    import tempfile
 
+    from greenscapes.pipeline.site import DEMO_LOT, DEMO_SITE
+    from greenscapes.site.lot import LotSpec
+    from greenscapes.site.read import read_site_features
 
-def warm_up() -> None:
-    """Run a placement of the embedded demo site at a coarse resolution, writing nothing: a
-    worker then has imported the pipeline, read the species library and loaded its compiled
-    kernels (numba's cache) before its first lot, so that a lot's wall time is its own."""
-    from greenscapes.layout.procedural import place
-    from greenscapes.layout.repair import RepairField
-    from greenscapes.layout.styles import load_styles
-    from greenscapes.pipeline.scenes import repaired_scene
-    from greenscapes.pipeline.site import DEMO_LOT, DEMO_SITE, load_site
-    from greenscapes.plants.species import load_library
-    from greenscapes.scene import StaticScene
-    from greenscapes.viewpoint import Viewpoints
-
-    loaded = load_site(DEMO_SITE, DEMO_LOT, SiteConfig(resolution_m=_WARM_UP_RESOLUTION_M))
-    truth, _ = place(loaded.context(), next(iter(load_styles().values())), 0)
-    static = StaticScene(loaded.site, loaded.masks, Viewpoints(np.zeros((0, 2)), np.zeros(0)), load_library())
-    grid = loaded.masks.grid
-    repaired_scene(loaded, static, truth.xy_m(grid), truth.radius_m(grid), truth.cls, 0,
-                   RepairField.from_masks(loaded.masks))  # fmt: skip
+    features = read_site_features(DEMO_SITE, LotSpec.parse(DEMO_LOT), config.margin_m)
+    placement = dataclasses.replace(request, refine=False)
+    with tempfile.TemporaryDirectory() as tmp:
+        run_lot(LotTask(DEMO_LOT, None, features, placement, config, 0, Path(tmp) / "lot", ""))

@@ -1,7 +1,14 @@
-"""GeoJSON (RFC 7946) writers: EPSG:4326, counter-clockwise exterior rings, 7 decimals."""
+"""GeoJSON (RFC 7946) writers: EPSG:4326, counter-clockwise exterior rings, 7 decimals.
+
+A FeatureCollection is written one feature a line (:func:`feature_collection_text`): json's C
+encoder writes that, where an indented file goes through its pure-Python encoder, ten times
+slower on the thousands of plants of a district.
+"""
 
 from __future__ import annotations
 
+import json
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -10,7 +17,6 @@ import shapely
 from shapely.geometry import mapping
 from shapely.geometry.base import BaseGeometry
 
-from greenscapes.export.outdir import write_json
 from greenscapes.plants.species import PLANT_CLASSES
 from greenscapes.scene import Scene
 from greenscapes.sim.biomass import biomass_kg
@@ -25,12 +31,23 @@ def feature(geom_lonlat: BaseGeometry, properties: dict[str, Any]) -> dict[str, 
     return {"type": "Feature", "properties": properties, "geometry": mapping(geom)}
 
 
+def _json(value: Any) -> str:
+    return json.dumps(value, ensure_ascii=False, allow_nan=False)
+
+
+def feature_collection_text(features: Iterable[dict[str, Any]], members: dict[str, Any] | None = None) -> str:
+    """A FeatureCollection as UTF-8 JSON text: the ``type`` and the foreign ``members`` (RFC 7946
+    §6.1) on the first line, then one feature a line, keys in insertion order."""
+    head = _json({"type": "FeatureCollection", **(members or {})})[:-1]
+    body = ",\n".join(_json(f) for f in features)
+    return f'{head}, "features": [\n{body}\n]}}\n' if body else f'{head}, "features": []}}\n'
+
+
 def write_feature_collection(
     path: Path, features: list[dict[str, Any]], members: dict[str, Any] | None = None
 ) -> None:
-    """Write a FeatureCollection, with optional foreign ``members`` (RFC 7946 §6.1) before the
-    features."""
-    write_json(path, {"type": "FeatureCollection", **(members or {}), "features": features})
+    """Write :func:`feature_collection_text` of ``features`` and ``members`` to ``path``."""
+    path.write_text(feature_collection_text(features, members), encoding="utf-8")
 
 
 def site_features(site: Site) -> list[dict[str, Any]]:
@@ -73,24 +90,28 @@ EXISTING_SOURCE, DESIGN_SOURCE = "existing", "design"
 def layout_features(scene: Scene) -> list[dict[str, Any]]:
     """The scene's instances as EPSG:4326 points with class, species, crown radii, height,
     biomass and ``source`` (:data:`EXISTING_SOURCE` or :data:`DESIGN_SOURCE`) (``layout.geojson``)."""
-    z = scene.z
-    lonlat = scene.static.site.frame.local_to_lonlat(scene.xy_m) if len(scene) else np.zeros((0, 2))
-    biomass = biomass_kg(scene)
-    species = scene.static.library.species
+    if not len(scene):
+        return []
+    lonlat = scene.static.site.frame.local_to_lonlat(scene.xy_m)
+    # what feature() does to a point, for all of them at once: snap to the 7-decimal grid
+    points = shapely.set_precision(shapely.points(lonlat), 10.0**-_DECIMALS)
+    coordinates = shapely.get_coordinates(points).tolist()
+    names = [s.name for s in scene.static.library.species]
     return [
-        feature(
-            shapely.Point(lon, lat),
-            {
-                "class": PLANT_CLASSES[int(c)],
-                "species": species[int(j)].name,
-                "crown_radius_a_m": round(float(zi[0]), 3),
-                "crown_radius_b_m": round(float(zi[1]), 3),
-                "height_m": round(float(zi[2]), 3),
-                "biomass_kg": round(float(b), 1),
+        {
+            "type": "Feature",
+            "properties": {
+                "class": PLANT_CLASSES[c],
+                "species": names[j],
+                "crown_radius_a_m": round(a, 3),
+                "crown_radius_b_m": round(b, 3),
+                "height_m": round(h, 3),
+                "biomass_kg": round(m, 1),
                 "source": EXISTING_SOURCE if e else DESIGN_SOURCE,
             },
-        )
-        for (lon, lat), c, j, zi, b, e in zip(
-            lonlat, scene.cls, scene.species, z, biomass, scene.existing, strict=True
-        )
-    ]
+            "geometry": {"type": "Point", "coordinates": xy},
+        }
+        for xy, c, j, (a, b, h), m, e in zip(coordinates, scene.cls.tolist(), scene.species.tolist(),
+                                             scene.z[:, :3].tolist(), biomass_kg(scene).tolist(),
+                                             scene.existing.tolist(), strict=True)
+    ]  # fmt: skip

@@ -96,6 +96,11 @@ def inventory_table(scene: Scene) -> pd.DataFrame:
                         "dbh_cm": 1, "biomass_kg": 1})  # fmt: skip
 
 
+def inventory_csv(table: pd.DataFrame) -> str:
+    """An inventory table as CSV text (a shrub's DBH is an empty field)."""
+    return table.to_csv(index=False, lineterminator="\n")
+
+
 def write_inventory_csv(scene: Scene, path: Path) -> None:
-    """Write :func:`inventory_table` as UTF-8 CSV (a shrub's DBH is an empty field)."""
-    inventory_table(scene).to_csv(path, index=False, lineterminator="\n")
+    """Write :func:`inventory_table` as UTF-8 CSV (:func:`inventory_csv`)."""
+    path.write_text(inventory_csv(inventory_table(scene)), encoding="utf-8")
