@@ -157,8 +157,9 @@ def test_prior_existing_refines_the_mapped_trees_that_keep_the_rules() -> None:
     design, kept = ~refined.existing, refined.existing
     r = scene.crown_radius_m()
     assert design.sum() >= 5, design.sum()
-    assert (violations(scene.xy_m[design], r[design], scene.cls[design], field,
-                       standing=Standing(scene.xy_m[kept], r[kept], scene.cls[kept])) == "").all()  # fmt: skip
+    standing = Standing(scene.xy_m[kept], r[kept], scene.cls[kept])
+    bad = violations(scene.xy_m[design], r[design], scene.cls[design], field, standing=standing)
+    assert (bad == "").all()
     if kept.any():  # each tree left standing breaks a rule beside the design trees
         alone = violations(scene.xy_m, r, scene.cls, field)
         assert (alone[kept] != "").all()
