@@ -75,10 +75,12 @@ class LocalFrame:
 
 
 def _transformer(src_epsg: int, dst_epsg: int) -> pyproj.Transformer:
-    return _TRANSFORMERS.setdefault(
-        (src_epsg, dst_epsg),
-        pyproj.Transformer.from_crs(src_epsg, dst_epsg, always_xy=True),
-    )
+    """The transformer between two EPSG codes, built once per process (building one costs more
+    than transforming a lot's coordinates)."""
+    key = (src_epsg, dst_epsg)
+    if key not in _TRANSFORMERS:
+        _TRANSFORMERS[key] = pyproj.Transformer.from_crs(src_epsg, dst_epsg, always_xy=True)
+    return _TRANSFORMERS[key]
 
 
 _TRANSFORMERS: dict[tuple[int, int], pyproj.Transformer] = {}

@@ -20,10 +20,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from scipy.ndimage import distance_transform_edt
 from shapely.geometry.base import BaseGeometry
 
 from greenscapes.geo import Grid
+from greenscapes.site.distance import distance_px, mask_window
 from greenscapes.site.raster import Masks
 from greenscapes.site.site import Site
 
@@ -65,8 +65,10 @@ class SiteContext:
         Distance [m] from each pixel to the nearest non-planting pixel (0 outside).
     clear_m
         Distance [m] from each pixel centre to the nearest obstacle of the repair's footprint rule
-        (exclusion, paths, outside the lot; :class:`~greenscapes.layout.repair.RepairField`): the
-        centre distance to the nearest obstacle pixel centre less half a pixel.
+        (exclusion, paths, outside the lot, beyond the raster;
+        :class:`~greenscapes.layout.repair.RepairField`): the centre distance to the nearest
+        obstacle pixel centre less half a pixel
+        (:meth:`~greenscapes.site.raster.Masks.obstacle_clearance_px`).
     planting_area_ha
         Area of the planting mask [ha].
     standing_xy_m, standing_radius_m
@@ -203,6 +205,17 @@ def main_axis(site: Site) -> MainAxis:
     return MainAxis((float(centre[0]), float(centre[1])), axis, False)
 
 
+def _depth_px(planting: np.ndarray) -> np.ndarray:
+    """(rows, cols) distance [px] from each planting pixel centre to the nearest other pixel
+    centre, 0 off the planting mask; exact on the planting pixels' box with its one-pixel ring
+    (:mod:`~greenscapes.site.distance`), which is off the mask."""
+    depth = np.zeros(planting.shape)
+    window = mask_window(planting, 1)
+    if window is not None:
+        depth[window] = distance_px(~planting[window])
+    return depth
+
+
 def build_context(
     site: Site, masks: Masks, standing: tuple[np.ndarray, np.ndarray] | None = None
 ) -> SiteContext:
@@ -224,8 +237,8 @@ def build_context(
         paths=tuple((r.geometry, r.width_m or 2.0) for r in site.regions_of("path")),
         roads=tuple((r.geometry, r.width_m or 6.0) for r in site.regions_of("road")),
         planting_rc=np.argwhere(masks.planting),
-        depth_m=distance_transform_edt(masks.planting) * res,
-        clear_m=distance_transform_edt(~(masks.exclusion | masks.paths | ~masks.lot)) * res - 0.5 * res,
+        depth_m=_depth_px(masks.planting) * res,
+        clear_m=masks.obstacle_clearance_px() * res - 0.5 * res,
         planting_area_ha=masks.area_m2(masks.planting) / 1e4,
         standing_xy_m=np.zeros((0, 2)) if standing is None else np.asarray(standing[0], float).reshape(-1, 2),
         standing_radius_m=np.zeros(0) if standing is None else np.asarray(standing[1], float).reshape(-1),

@@ -57,6 +57,9 @@ MIN_TOUCH = MIN_SYMBOL_TOUCH * float(PLAN_SYMBOL_SCALE.min())
 #: (at 0.75, it found 142 large trees of 120 on Kaisaniemen puisto; 57 of 48 in a woodland at 0.81).
 MIN_CROSS_SYMBOL_TOUCH = 0.9
 SHRUB = PLANT_CLASSES.index("shrub")
+#: :data:`~greenscapes.layout.instances.PLAN_SYMBOL_SCALE` as Python floats (the spacing rule is
+#: checked pair by pair, where numpy's scalars cost more than the arithmetic).
+_SYMBOL_SCALE = tuple(float(q) for q in PLAN_SYMBOL_SCALE)
 #: How many times :meth:`Placer.settled` moves a clump member away from one of its own clump.
 SETTLE_MOVES = 3
 #: A clump member joins its clump when it stands within this many times the pair's spacing of a
@@ -75,7 +78,7 @@ def pair_factor(cls_i: int, cls_j: int, same_group: bool, touch: float, between:
     """
     floor = MIN_SYMBOL_TOUCH if cls_i == cls_j else MIN_CROSS_SYMBOL_TOUCH
     f = touch if same_group else between
-    return max(f, floor * float(max(PLAN_SYMBOL_SCALE[cls_i], PLAN_SYMBOL_SCALE[cls_j])))
+    return max(f, floor * max(_SYMBOL_SCALE[cls_i], _SYMBOL_SCALE[cls_j]))
 
 
 @dataclass
@@ -137,19 +140,24 @@ class Placer:
         rule holds against all."""
         cx, cy = self._cell(x, y)
         reach = 1 + int(clearance_m // (2.0 * self.max_radius_m)) + 1
+        # f against each class, in the candidate's group and out of it
+        own = [pair_factor(cls, c, True, touch, between) for c in range(len(PLANT_CLASSES))]
+        other = [pair_factor(cls, c, False, touch, between) for c in range(len(PLANT_CLASSES))]
+        groups, classes, radii, xy, cells = self.group, self.cls, self.radius, self.xy, self._cells
         worst: tuple[int, float] | None = None
         short_m = 0.0
         for dx in range(-reach, reach + 1):
             for dy in range(-reach, reach + 1):
-                for j in self._cells.get((cx + dx, cy + dy), ()):
-                    if self.group[j] == -1:  # a standing tree: crowns apart
+                for j in cells.get((cx + dx, cy + dy), ()):
+                    if groups[j] == -1:  # a standing tree: crowns apart
                         f, extra = 1.0, clearance_m
+                    elif groups[j] == group:
+                        f = own[classes[j]]
+                        extra = 0.0 if classes[j] == cls else clearance_m
                     else:
-                        in_group = self.group[j] == group
-                        f = pair_factor(cls, self.cls[j], in_group, touch, between)
-                        extra = 0.0 if in_group and self.cls[j] == cls else clearance_m
-                    need = f * (r + self.radius[j]) + extra
-                    jx, jy = self.xy[j]
+                        f, extra = other[classes[j]], clearance_m
+                    need = f * (r + radii[j]) + extra
+                    jx, jy = xy[j]
                     gap = need - math.hypot(x - jx, y - jy)
                     if gap > short_m:
                         worst, short_m = (j, need), gap

@@ -20,7 +20,8 @@ is *invalid* when, checked in this order (the first failing rule is its reason):
 Repair (deterministic; each update is simultaneous over all instances, Jacobi style):
 
 (1) snap each centre off the planting mask to the nearest planting pixel centre (indices of the
-    Euclidean distance transform of ``~planting``, computed once per site in :class:`RepairField`);
+    Euclidean distance transform of ``~planting``, computed once per site in :class:`RepairField`,
+    on the planting pixels' box, and on the whole raster only when a centre to snap lies outside it);
 (2) up to ``max_iterations`` times, while some instance breaks rule 3 or 4: push each conflicting
     pair apart along x_j − x_i (coincident centres, e.g. snapped to one pixel: along the input
     positions' difference, else along x), each by half of (D_ij − d_ij + slack), summed; then push
@@ -43,6 +44,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from types import MappingProxyType
 
 import numpy as np
@@ -52,6 +54,7 @@ from scipy.spatial import cKDTree
 
 from greenscapes.geo import Grid
 from greenscapes.plants.species import PLANT_CLASSES
+from greenscapes.site.distance import Window, distance_px, mask_window
 from greenscapes.site.raster import Masks
 
 #: The discard reasons, in the order the rules are checked.
@@ -194,8 +197,6 @@ class RepairField:
     ----------
     planting, obstacle
         (rows, cols) bool: the planting mask; ``exclusion | paths | ~lot``.
-    nearest_planting
-        (rows, cols) int32 flat index of the nearest planting pixel (EDT of ``~planting``).
     sdf_m
         (rows, cols) S at pixel centres [m]: distance to the nearest obstacle pixel centre minus
         half a pixel outside obstacles, minus (distance to the nearest free pixel centre minus
@@ -207,26 +208,45 @@ class RepairField:
     grid: Grid
     planting: np.ndarray
     obstacle: np.ndarray
-    nearest_planting: np.ndarray
     sdf_m: np.ndarray
     grad: np.ndarray
 
     @classmethod
     def from_masks(cls, masks: Masks) -> RepairField:
-        """Pre-compute the fields (three EDTs); raises ValueError without a planting pixel."""
+        """Pre-compute the fields (the masks' obstacle clearance, shared with the style engine's
+        context, and one exact distance transform, :mod:`~greenscapes.site.distance`); raises
+        ValueError without a planting pixel."""
         if not masks.planting.any():
             raise ValueError("the site has no planting pixel")
         res = masks.grid.resolution_m
-        obstacle = masks.exclusion | masks.paths | ~masks.lot
-        idx = distance_transform_edt(~masks.planting, return_distances=False, return_indices=True)
-        nearest = (idx[0] * masks.grid.width_px + idx[1]).astype(np.int32)
-        padded = np.pad(obstacle, 1, constant_values=True)
-        outside = distance_transform_edt(~padded, sampling=res)[1:-1, 1:-1]
-        inside = distance_transform_edt(padded, sampling=res)[1:-1, 1:-1]
+        obstacle = masks.obstacle
+        outside = masks.obstacle_clearance_px() * res
+        inside = distance_px(~obstacle) * res
         sdf = np.where(obstacle, 0.5 * res - inside, outside - 0.5 * res).astype(np.float32)
         d_row, d_col = np.gradient(sdf, res)
         grad = np.stack([d_col, -d_row]).astype(np.float32)
-        return cls(masks.grid, masks.planting, obstacle, nearest, sdf, grad)
+        return cls(masks.grid, masks.planting, obstacle, sdf, grad)
+
+    @cached_property
+    def _planting_window(self) -> Window:
+        window = mask_window(self.planting, 0)
+        assert window is not None  # from_masks checked
+        return window
+
+    @cached_property
+    def _nearest_in_window(self) -> np.ndarray:
+        """Flat raster index of the nearest planting pixel of each pixel of the planting pixels'
+        box: the whole raster's transform there, since the rows and columns cut off hold no
+        planting pixel and the transform's choices depend on pixel differences only."""
+        rows, cols = self._planting_window
+        idx = distance_transform_edt(~self.planting[rows, cols], return_distances=False, return_indices=True)
+        return ((idx[0] + rows.start) * self.grid.width_px + idx[1] + cols.start).astype(np.int32)
+
+    @cached_property
+    def nearest_planting(self) -> np.ndarray:
+        """(rows, cols) int32 flat index of the nearest planting pixel (EDT of ``~planting``)."""
+        idx = distance_transform_edt(~self.planting, return_distances=False, return_indices=True)
+        return (idx[0] * self.grid.width_px + idx[1]).astype(np.int32)
 
     def sample(self, xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """S [m] and unit ∇S (zero where ∇S vanishes) at points, bilinear between pixel centres."""
@@ -248,7 +268,14 @@ class RepairField:
         """(n, 2) centre of the nearest planting pixel to the pixel containing each point [m]."""
         rows, cols = self.grid.pixel_index(xy_m)
         rows, cols = np.clip(rows, 0, self.grid.height_px - 1), np.clip(cols, 0, self.grid.width_px - 1)
-        r, c = np.divmod(self.nearest_planting[rows, cols], self.grid.width_px)
+        box_rows, box_cols = self._planting_window
+        in_box = ((rows >= box_rows.start) & (rows < box_rows.stop) & (cols >= box_cols.start)
+                  & (cols < box_cols.stop)).all()  # fmt: skip
+        if in_box:
+            nearest = self._nearest_in_window[rows - box_rows.start, cols - box_cols.start]
+        else:
+            nearest = self.nearest_planting[rows, cols]
+        r, c = np.divmod(nearest, self.grid.width_px)
         return self.grid.pixel_to_world_xy(np.column_stack([c + 0.5, r + 0.5]))
 
     def footprint_hits(self, xy_m: np.ndarray, footprint_m: np.ndarray) -> np.ndarray:

@@ -9,23 +9,24 @@ out of the editable and planting masks (a designer never plants on a standing tr
 their own palette colour on the conditioning image, so a proposer sees them as fixed.
 
 Setbacks are measured with the Euclidean distance transform from pixel centre to the nearest
-pixel centre of each excluded class, so they hold to within half a pixel.
+pixel centre of each excluded class, so they hold to within half a pixel. Each transform is exact
+and computed on the lot's box grown by the setback's reach (:mod:`~greenscapes.site.distance`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
 from rasterio.features import rasterize
-from scipy.ndimage import distance_transform_edt
 
 from greenscapes.config import SiteConfig
 from greenscapes.errors import ConfigError
 from greenscapes.geo import Grid, default_resolution_m
 from greenscapes.site.classes import CLASS_ID, EXCLUDED_CLASSES, REGION_CLASSES
+from greenscapes.site.distance import distance_px, distance_to_obstacles_px, mask_window, reach_px
 from greenscapes.site.site import Site
 
 #: Conditioning-image colours (sRGB). Every pair is at least ΔE*ab = 30 apart in CIELAB (CIE76),
@@ -82,6 +83,23 @@ class Masks:
     exclusion: np.ndarray
     paths: np.ndarray
     standing: np.ndarray
+    _clearance: list[np.ndarray] = field(default_factory=list, repr=False, compare=False)
+
+    @property
+    def obstacle(self) -> np.ndarray:
+        """Where no footprint may reach: ``exclusion | paths | ~lot``."""
+        return self.exclusion | self.paths | ~self.lot
+
+    def obstacle_clearance_px(self) -> np.ndarray:
+        """(rows, cols) float64 distance [px] from each pixel centre off :attr:`obstacle` to the
+        nearest obstacle pixel centre, the pixels around the raster counting as obstacles; 0 on
+        obstacles (:func:`~greenscapes.site.distance.distance_to_obstacles_px`). Computed once:
+        the style engine's clearance and the repair's signed distance share it. Read-only."""
+        if not self._clearance:
+            clearance = distance_to_obstacles_px(self.obstacle)
+            clearance.setflags(write=False)
+            self._clearance.append(clearance)
+        return self._clearance[0]
 
     def area_m2(self, mask: np.ndarray) -> float:
         """Area [m²] of a mask: pixel count × r²."""
@@ -172,10 +190,13 @@ def _crown_discs(grid: Grid, standing: tuple[np.ndarray, np.ndarray] | None) -> 
 
 
 def _clear_of_setbacks(classes: np.ndarray, lot: np.ndarray, res_m: float, config: SiteConfig) -> np.ndarray:
-    """Pixels farther than each class's setback from it, and from the lot edge.
+    """Pixels of the lot's box farther than each class's setback from it, and from the lot edge
+    (outside the box: True; nothing is editable there).
 
     One distance transform per distinct setback value: d(p) = min over pixels q of the classes
-    with that setback of ‖p − q‖·r; clear where d > setback.
+    with that setback of ‖p − q‖·r; clear where d > setback. Each is computed on the lot's box
+    grown by the setback's reach, which holds every q within the setback of the box, so that
+    ``d > setback`` is decided exactly as on the whole raster.
     """
     clear = np.ones(classes.shape, dtype=bool)
     by_value: dict[float, list[int]] = {}
@@ -183,12 +204,13 @@ def _clear_of_setbacks(classes: np.ndarray, lot: np.ndarray, res_m: float, confi
         by_value.setdefault(float(setback), []).append(CLASS_ID[cls])
     by_value.setdefault(config.lot_edge_setback_m, [])
     for setback_m, ids in by_value.items():
-        obstacle = np.isin(classes, ids)
-        if setback_m == config.lot_edge_setback_m:
-            obstacle |= ~lot
-        if setback_m <= 0 or not obstacle.any():
+        window = mask_window(lot, reach_px(setback_m, res_m)) if setback_m > 0 else None
+        if window is None:
             continue
-        clear &= distance_transform_edt(~obstacle, sampling=res_m) > setback_m
+        obstacle = np.isin(classes[window], ids)
+        if setback_m == config.lot_edge_setback_m:
+            obstacle |= ~lot[window]
+        clear[window] &= distance_px(obstacle) * res_m > setback_m
     return clear
 
 
