@@ -17,7 +17,6 @@ from shapely.geometry.base import BaseGeometry
 
 from greenscapes.geo import LocalFrame
 from greenscapes.plants.species import PLANT_CLASSES
-from greenscapes.report.plots import pyplot
 
 #: The metric the map colours lots by when none is asked for.
 DEFAULT_MAP_METRIC = "plants_per_ha"
@@ -62,6 +61,8 @@ def city_map_picture(
     from matplotlib.colors import Normalize
     from matplotlib.patches import Polygon
 
+    from greenscapes.report.plots import pyplot
+
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(10.0, 8.0))
     values = [map_value(row, metric) for row, _ in lots if row["status"] == "done"]
@@ -103,6 +104,6 @@ def city_map_picture(
     ax.set_ylabel("y north [m]")
     done = sum(row["status"] == "done" for row, _ in lots)
     ax.set_title(f"{done} lots designed, {len(plants)} plants; lots coloured by {metric}")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.08, right=0.97, bottom=0.07, top=0.95)  # fixed: a tight layout draws twice
     fig.savefig(path, dpi=110, metadata={"Software": None})
     plt.close(fig)

@@ -31,7 +31,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from greenscapes.export.inventory import INVENTORY_FILE
 from greenscapes.geo import LocalFrame
 from greenscapes.plants.species import PLANT_CLASSES
 from greenscapes.site.geojson import load_json
@@ -90,6 +89,8 @@ def lot_outputs(folder: Path) -> dict[str, Any]:
     """A finished placement lot's :data:`~greenscapes.batch.task.OUTPUTS` read from its folder:
     its ``layout.geojson`` features and its ``exports/inventory.csv`` table."""
     import pandas as pd
+
+    from greenscapes.export.inventory import INVENTORY_FILE
 
     table = pd.read_csv(folder / "exports" / INVENTORY_FILE, keep_default_na=False, na_values=[""])
     return {"layout": load_json(folder / "layout.geojson")["features"], "inventory": table}

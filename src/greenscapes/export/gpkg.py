@@ -32,17 +32,21 @@ _CROWN_COLUMNS = ("tree_id", "species", "crown_width_ns_m", "crown_width_ew_m")
 #: The change date GDAL records in ``gpkg_contents`` (fixed, so equal scenes give equal files, as
 #: every output of a run is deterministic).
 CHANGE_DATE = "2000-01-01T00:00:00.000Z"
+#: GDAL's options while a GeoPackage is written: the fixed change date, and SQLite not waiting for
+#: the disk after each statement (the same bytes, three times faster; like every output, the file
+#: is written into a staging place and renamed, so a crash leaves no half-written file in place).
+_GDAL_OPTIONS = {"OGR_CURRENT_DATE": CHANGE_DATE, "OGR_SQLITE_SYNCHRONOUS": "OFF"}
 
 
 @contextmanager
-def _fixed_change_date() -> Iterator[None]:
-    """GDAL's ``OGR_CURRENT_DATE`` set to :data:`CHANGE_DATE` within the block, restored after."""
-    before = pyogrio.get_gdal_config_option("OGR_CURRENT_DATE")
-    pyogrio.set_gdal_config_options({"OGR_CURRENT_DATE": CHANGE_DATE})
+def _gdal_options() -> Iterator[None]:
+    """:data:`_GDAL_OPTIONS` set within the block, the previous values restored after."""
+    before = {name: pyogrio.get_gdal_config_option(name) for name in _GDAL_OPTIONS}
+    pyogrio.set_gdal_config_options(_GDAL_OPTIONS)
     try:
         yield
     finally:
-        pyogrio.set_gdal_config_options({"OGR_CURRENT_DATE": before})
+        pyogrio.set_gdal_config_options(before)
 
 
 def crown_ellipses(xy_m: np.ndarray, a_m: np.ndarray, b_m: np.ndarray) -> np.ndarray:
@@ -77,6 +81,6 @@ def write_inventory_gpkg(table: pd.DataFrame, crs: str, path: Path) -> None:
     xy = table[["x_m", "y_m"]].to_numpy(dtype=float)
     ellipses = crown_ellipses(xy, 0.5 * table["crown_width_ew_m"].to_numpy(),
                               0.5 * table["crown_width_ns_m"].to_numpy())  # fmt: skip
-    with _fixed_change_date():
+    with _gdal_options():
         _write_layer(path, "plants", "Point", shapely.points(xy), table, crs)
         _write_layer(path, "crowns", "Polygon", ellipses, table[list(_CROWN_COLUMNS)], crs)
