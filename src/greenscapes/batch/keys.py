@@ -51,12 +51,12 @@ def file_sizes(folder: Path) -> dict[str, int]:
 
 
 def write_record(folder: Path, record: dict[str, Any]) -> None:
-    """``batch_lot.json`` into ``folder``, atomically (temp file, fsync, rename)."""
+    """``batch_lot.json`` into ``folder``, atomically (temp file, rename). Not synced to the disk:
+    a worker killed with its task leaves the page cache whole, and a record that an OS crash
+    loses or truncates only has the lot placed again (:func:`finished_record` checks the record
+    and the sizes of the files it lists, which a sync of the record alone never covered)."""
     tmp = folder / f".{RECORD_FILE}.tmp"
-    with tmp.open("w", encoding="utf-8") as fh:
-        fh.write(json.dumps(record, indent=2, ensure_ascii=False, allow_nan=False) + "\n")
-        fh.flush()
-        os.fsync(fh.fileno())
+    tmp.write_text(json.dumps(record, indent=2, ensure_ascii=False, allow_nan=False) + "\n", encoding="utf-8")
     os.replace(tmp, folder / RECORD_FILE)
 
 
