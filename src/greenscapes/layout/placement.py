@@ -129,15 +129,16 @@ class Placer:
     ) -> bool:  # fmt: skip
         """Whether a crown at (x, y) keeps the spacing rule against every accepted instance
         (``between``: the factor f_b of the crowns of other groups, module docstring)."""
-        return self.conflict(x, y, r, cls, group, touch, clearance_m, between) is None
+        return self.conflict(x, y, r, cls, group, touch, clearance_m, between, first=True) is None
 
     def conflict(
         self, x: float, y: float, r: float, cls: int, group: int, touch: float, clearance_m: float = 0.0,
-        between: float = 1.0,
+        between: float = 1.0, first: bool = False,
     ) -> tuple[int, float] | None:  # fmt: skip
         """The accepted instance j a crown at (x, y) is nearest to breaking the spacing rule with
         (the largest shortfall need − ‖x − x_j‖), and the distance ``need`` it asks; None when the
-        rule holds against all."""
+        rule holds against all. With ``first``, the first instance found that it breaks the rule
+        with (enough to tell whether it fits)."""
         cx, cy = self._cell(x, y)
         reach = 1 + int(clearance_m // (2.0 * self.max_radius_m)) + 1
         # f against each class, in the candidate's group and out of it
@@ -161,6 +162,8 @@ class Placer:
                     gap = need - math.hypot(x - jx, y - jy)
                     if gap > short_m:
                         worst, short_m = (j, need), gap
+                        if first:
+                            return worst
         return worst
 
     def settled(
