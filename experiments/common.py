@@ -90,9 +90,10 @@ def prepare(
     t0 = time.perf_counter()
     made = make_proposals(site.path, site.lot, request, SiteConfig())
     prior = made.built[0].scene if scene is None else scene(made.built[0].scene)
-    field = RepairField.from_masks(made.loaded.masks)
     if request.prior not in (None, RANDOM_PRIOR):
         prior, field = standing_as_design(prior, made.loaded)
+    else:
+        field = RepairField.from_masks(made.loaded.masks)
     with one_blas_thread():
         evaluator = Evaluator(prior.static, EvaluatorConfig())
         evaluator.anchor(prior)

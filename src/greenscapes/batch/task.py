@@ -189,10 +189,10 @@ def _place(task: LotTask, clock: _Clock, base: dict[str, Any]) -> tuple[dict[str
     from greenscapes.export.inventory import INVENTORY_FILE, inventory_csv, inventory_table
     from greenscapes.export.manifest import manifest
     from greenscapes.layout.procedural import place
-    from greenscapes.layout.repair import RepairField, Standing, violations
+    from greenscapes.layout.repair import RepairField
     from greenscapes.layout.styles import resolve_style
     from greenscapes.pipeline.binding import BINDING_KEY, site_binding
-    from greenscapes.pipeline.scenes import repaired_scene
+    from greenscapes.pipeline.scenes import design_violations, repaired_scene
     from greenscapes.pipeline.site import load_site
     from greenscapes.plants.species import load_library
     from greenscapes.scene import StaticScene
@@ -216,9 +216,7 @@ def _place(task: LotTask, clock: _Clock, base: dict[str, Any]) -> tuple[dict[str
         scene, fixed = repaired_scene(loaded, static, xy, radius, truth.cls, task.seed, repair_field)
     with clock.stage("validate"):
         design, kept = ~scene.existing, scene.existing
-        r = scene.crown_radius_m()
-        bad = violations(scene.xy_m[design], r[design], scene.cls[design], repair_field,
-                         standing=Standing(scene.xy_m[kept], r[kept], scene.cls[kept]))  # fmt: skip
+        bad = design_violations(scene, repair_field)
     biomass = float(biomass_kg(scene).sum())
     counts = _counts(scene.cls[design])
     row = base | {"status": DONE, "reason": "", "area_m2": round(site.lot_area_m2, 1), "style": style.name,

@@ -63,7 +63,7 @@ _SYMBOL_SCALE = tuple(float(q) for q in PLAN_SYMBOL_SCALE)
 #: How many times :meth:`Placer.settled` moves a clump member away from one of its own clump.
 SETTLE_MOVES = 3
 #: A clump member joins its clump when it stands within this many times the pair's spacing of a
-#: member already in (members are grown at 1-1.15 times it, then moved by the planting tolerance).
+#: member already in (members are grown at 1-1.05 times it, then moved by the planting tolerance).
 JOIN_SLACK = 1.35
 #: φ of the repair's footprint rule: the placer keeps the footprint φ·r clear of obstacles too.
 FOOTPRINT_FACTOR = RepairConfig().footprint_factor
@@ -173,13 +173,13 @@ class Placer:
         """Where a clump member planted at (x, y) ends up: moved straight away from the member of
         its own group it is too close to, to the spacing distance, at most ``moves`` times (a
         planter keeps the spacing from the trees already in; the planting tolerance had pushed it
-        in), then checked against the site rules. None when it still breaks a rule, or is too close
-        to a crown of another group (that is not moved for)."""
-        for _ in range(moves + 1):
+        in), then, if it moved, checked against the site rules. None when it still breaks a rule, or
+        is too close to a crown of another group (that is not moved for)."""
+        for move in range(moves + 1):
             hit = self.conflict(x, y, r, cls, group, touch, clearance_m, between)
-            if hit is None:
-                ok = self.site_ok(np.array([[x, y]]), np.array([r]), np.array([cls]))[0]
-                return (x, y) if ok else None
+            if hit is None:  # the caller checked the site at the spot as planted
+                moved_ok = move == 0 or self.site_ok(np.array([[x, y]]), np.array([r]), np.array([cls]))[0]
+                return (x, y) if moved_ok else None
             j, need = hit
             if self.group[j] != group:
                 return None

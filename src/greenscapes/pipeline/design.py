@@ -137,13 +137,13 @@ def run_design(
     from greenscapes.export.geojson import layout_features, write_feature_collection
     from greenscapes.export.gltf import write_scene_glb
     from greenscapes.export.manifest import sha256_file
-    from greenscapes.layout.repair import RepairField, Standing, violations
+    from greenscapes.layout.repair import RepairField
     from greenscapes.optimize.encoding import Encoding
     from greenscapes.optimize.refine import start, step
     from greenscapes.parallel import EXECUTORS, EvaluationJob, make_executor, one_blas_thread
     from greenscapes.pipeline.binding import BINDING_KEY, site_binding
     from greenscapes.pipeline.export import write_exports
-    from greenscapes.pipeline.scenes import standing_as_design
+    from greenscapes.pipeline.scenes import design_violations, standing_as_design
     from greenscapes.report.convergence import convergence_picture
     from greenscapes.report.evaluate_pictures import evaluate_pictures
     from greenscapes.report.page import write_report
@@ -159,9 +159,10 @@ def run_design(
     propose = request.propose
     made = make_proposals(path, lot, propose, config, warn, progress, check, features)
     loaded, built = made.loaded, made.built[0]
-    prior, field_ = built.scene, RepairField.from_masks(loaded.masks)
     if propose.prior not in (None, RANDOM_PRIOR):  # the mapped (or inventory) trees are the design
-        prior, field_ = standing_as_design(prior, loaded)
+        prior, field_ = standing_as_design(built.scene, loaded)
+    else:
+        prior, field_ = built.scene, RepairField.from_masks(loaded.masks)
     key = _run_key(request, config, sha256_file(loaded.site.source))
     checkpoint = _checkpoint_dir(out_dir)
     eval_config = EvaluatorConfig()
@@ -190,11 +191,7 @@ def run_design(
         finally:
             executor.close()
     refined = encoding.scene(search.best.decoded)
-    design = ~refined.existing
-    kept = refined.existing
-    radius = refined.crown_radius_m()
-    bad = violations(refined.xy_m[design], radius[design], refined.cls[design], field_,
-                     standing=Standing(refined.xy_m[kept], radius[kept], refined.cls[kept]))  # fmt: skip
+    bad = design_violations(refined, field_)
     if (bad != "").any():  # the bounds guarantee feasibility; this is a bug, not an input error
         raise AssertionError(f"the refined layout breaks the repair's rules: {sorted(set(bad) - {''})}")
     with progress.step("refined scene scored"), one_blas_thread():

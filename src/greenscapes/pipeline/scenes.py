@@ -67,6 +67,16 @@ def style_scene(loaded: LoadedSite, style: str, seed: int = 0, repaired: bool = 
     return build_scene(xy, radius, cls, static, seed=seed)
 
 
+def design_violations(scene: Scene, field: RepairField, design: np.ndarray | None = None) -> np.ndarray:
+    """(m,) the repair's violation of each design plant of ``scene`` ("" where it keeps every rule;
+    :func:`~greenscapes.layout.repair.violations`) against the others and the standing trees;
+    ``design``, a mask, names the design plants (default: those not ``existing``)."""
+    design = ~scene.existing if design is None else design
+    kept, radius = ~design, scene.crown_radius_m()
+    standing = Standing(scene.xy_m[kept], radius[kept], scene.cls[kept])
+    return violations(scene.xy_m[design], radius[design], scene.cls[design], field, standing=standing)
+
+
 def standing_as_design(scene: Scene, loaded: LoadedSite) -> tuple[Scene, RepairField]:
     """The standing trees of a ``--prior existing`` (or inventory) scene as design plants, so that
     the refinement scales them and swaps their species at their mapped positions, as the method's
@@ -80,13 +90,8 @@ def standing_as_design(scene: Scene, loaded: LoadedSite) -> tuple[Scene, RepairF
     """
     field = RepairField.from_masks(rasterize_site(loaded.site, loaded.config))
     design = scene.existing.copy()
-    radius = scene.crown_radius_m()
     while design.any():
-        kept = ~design
-        standing = Standing(scene.xy_m[kept], radius[kept], scene.cls[kept])
-        bad = (
-            violations(scene.xy_m[design], radius[design], scene.cls[design], field, standing=standing) != ""
-        )
+        bad = design_violations(scene, field, design) != ""
         if not bad.any():
             break
         design[np.flatnonzero(design)[bad]] = False
