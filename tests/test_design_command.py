@@ -152,3 +152,14 @@ def test_resume_of_another_configuration_is_refused(serial: Path, tmp_path: Path
     err = capsys.readouterr().err
     assert "another configuration" in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_prior_existing_without_mapped_trees_refines_nothing_and_says_so(tmp_path: Path) -> None:
+    """The demo lot has no mapped trees: ``--prior existing`` has nothing to refine, so no search runs
+    (pycma refuses a dimension of 0) and the refined layout is the prior."""
+    out = tmp_path / "none"
+    assert main(["design", "--prior", "existing", "--generations", "2", "--executor", "serial",
+                 "--out", str(out), "-q"]) == 0  # fmt: skip
+    record = json.loads((out / "metrics.json").read_text())
+    assert record["search_dimension"] == 0 and record["population"] == 0
+    assert record["refined"]["cost"] == record["prior"]["cost"]

@@ -118,7 +118,8 @@ def regularizer(encoding: Encoding, theta: np.ndarray) -> float:
 def start(
     encoding: Encoding, objective: Objective, prior_metrics: Mapping[str, float | None], config: RefineConfig
 ) -> Search:
-    """A new search from the prior (its metrics already computed: the first best)."""
+    """A new search from the prior (its metrics already computed: the first best); without a
+    dimension to search (n = 0) its optimiser is None and the prior stays the best."""
     n = encoding.dimension
     options: dict[str, Any] = {
         "seed": math.nan,
@@ -138,7 +139,8 @@ def start(
     if config.popsize is not None:
         options["popsize"] = config.popsize
     theta0 = encoding.theta0()
-    es = cma.CMAEvolutionStrategy(theta0, config.sigma0, options)
+    # nothing to refine (every plant standing, or none at all): no search, the prior is the best
+    es = cma.CMAEvolutionStrategy(theta0, config.sigma0, options) if n else None
     cost = objective.cost(prior_metrics, 0.0)
     best = Best(
         theta0, encoding.prior_decoded(), cost, dict(prior_metrics), objective.term_values(prior_metrics), 0
