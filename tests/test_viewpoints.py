@@ -203,12 +203,16 @@ def test_planting_east_of_a_north_south_path_is_seen_looking_east(east_disc: tup
     site, masks = east_disc
     assert masks.planting.any()
     vp = choose_viewpoints(site, masks, k=1)
-    # the first point is the path point nearest the disc's centre, due west of it
+    # one point is the medoid of the path's 24 points, within half a 4.8 m step of its middle, which
+    # is due west of the disc's centre ...
     assert (
         abs(vp.xy_m[0, 1] - site.frame.lonlat_to_local(np.array([_LON_PATH]), np.array([_LAT_MID]))[0, 1])
-        < 3.0
+        < 2.5
     )
-    assert vp.azimuth_deg[0] in (85.0, 90.0, 95.0)
+    # ... and it faces the azimuth with the most planting in its cone, which is east
+    every_deg = np.arange(72) * 5.0
+    planting = _cone_planting_m2(masks, vp.xy_m[0], every_deg)
+    assert vp.azimuth_deg[0] == every_deg[np.argmax(planting)] and 80.0 <= vp.azimuth_deg[0] <= 100.0
     # farther along the path (≤ 56 m from the disc, view radius 80 m) every view still turns east
     far = choose_viewpoints(site, masks, k=5, view_radius_m=80.0)
     assert len(far) == 5 and np.all((far.azimuth_deg > 0.0) & (far.azimuth_deg < 180.0))
@@ -227,7 +231,11 @@ def test_without_planting_in_reach_a_viewpoint_faces_the_planting_centroid(
 ) -> None:
     site, masks = east_disc
     vp = choose_viewpoints(site, masks, k=1, view_radius_m=5.0)  # the disc's planting starts ≈ 9 m east
-    assert vp.azimuth_deg[0] in (85.0, 90.0, 95.0)  # the point stands within 2.5 m of due west
+    rows, cols = np.nonzero(masks.planting)
+    centroid = masks.grid.pixel_to_world_xy(np.column_stack([cols + 0.5, rows + 0.5])).mean(axis=0)
+    east, north = centroid - vp.xy_m[0]
+    bearing_deg = math.degrees(math.atan2(east, north))  # 98.6°: the point stands 2.4 m north of due west
+    assert 80.0 < bearing_deg < 100.0 and vp.azimuth_deg[0] == 5.0 * round(bearing_deg / 5.0)
 
 
 def _bare_geometry(site: Site) -> RayGeometry:

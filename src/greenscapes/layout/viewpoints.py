@@ -40,6 +40,15 @@
    chosen one. The views of a candidate are computed only when its weight can change the choice:
    candidates are weighed in order of their unweighted distance until that distance cannot beat the
    best weighted one.
+6. Representative points: farthest-point sampling reaches for the extremes of the network (on the
+   demo, four of its eight points stood at the lot's corners, on the street crossings, where the
+   park fills a quarter of the sky at most), so the sample is then moved to the medoids of its
+   Voronoi cells (alternating k-medoids, at most :data:`MEDOID_ROUNDS` rounds). Every candidate
+   joins the cell of its nearest chosen point (ties → the earlier one); each chosen point moves to
+   the member q of its cell that minimises Σ_p ‖p − q‖ over the cell, drawn from the cell's clear
+   members when it has some (rule 2), the passing one of least sum first (rule 4; ties → lowest
+   index), and the least sum when none passes. It stops when no point moves. The medoids stand
+   where the cell's paths are, on average, and keep the spread: the cells partition the network.
 """
 
 from __future__ import annotations
@@ -79,6 +88,8 @@ MAX_BUILDING_FRACTION = 0.25
 #: twice as far from the chosen points as every passing candidate (the first point: less than half as
 #: far from the planting centroid), so the preference costs the spread at most a factor of two.
 FAILING_WEIGHT = 0.5
+#: Most rounds of the k-medoids step (rule 6); on the five shared lots it settles in 2–6.
+MEDOID_ROUNDS = 20
 _DECIMALS = 7  # GeoJSON coordinates, ≈ 1 cm
 
 
@@ -253,7 +264,28 @@ def _spread(
     while len(chosen) < k and nearest_m.max() > 0.0:
         chosen.append(drawn(nearest_m, nearest_m > 0.0))
         nearest_m = np.minimum(nearest_m, np.hypot(*(candidates - candidates[chosen[-1]]).T))
+    return _medoids(candidates, clear, chosen, passes)
+
+
+def _medoids(candidates: np.ndarray, clear: np.ndarray, chosen: list[int], passes: Callable[[int], bool]) -> list[int]:
+    """The chosen indices moved to the medoids of their Voronoi cells over the candidates (rule 6)."""
+    for _ in range(MEDOID_ROUNDS):
+        to_chosen = np.hypot(*(candidates[:, None, :] - candidates[chosen][None, :, :]).transpose(2, 0, 1))
+        cell = np.argmin(to_chosen, axis=1)
+        moved = [_cell_medoid(candidates, clear, np.flatnonzero(cell == j), passes) for j in range(len(chosen))]
+        if moved == chosen:
+            break
+        chosen = moved
     return chosen
+
+
+def _cell_medoid(candidates: np.ndarray, clear: np.ndarray, members: np.ndarray, passes: Callable[[int], bool]) -> int:
+    """The member of a cell (its candidate indices, ascending) of least summed distance to the cell,
+    from its clear members when it has some, passing ones first (rule 6)."""
+    pool = members[clear[members]] if clear[members].any() else members
+    sums = np.hypot(*(candidates[pool][:, None, :] - candidates[members][None, :, :]).transpose(2, 0, 1)).sum(axis=1)
+    order = pool[np.lexsort((pool, sums))]
+    return next((int(i) for i in order if passes(int(i))), int(order[0]))
 
 
 def _weighted_argmax(value: np.ndarray, weight: Callable[[int], float]) -> int:
