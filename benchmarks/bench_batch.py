@@ -6,7 +6,8 @@
 1. Placement only (``--no-refine``), every park, garden and grass area of at least 500 m² of
    ``helsinki_center.osm.pbf`` on a 2-worker LocalCluster: the plants placed (designed plants,
    the standing trees not counted), whether all pass the repair's validator, the rate in plants per
-   minute of batch wall time (the read of the file, the lots and the merged outputs; the cluster
+   minute of batch wall time (the read of the file, the lots, the cluster's shutdown and the merged
+   outputs; the cluster
    start and the workers' warm-up reported apart), the per-lot time per stage (summed over the
    lots) and the merge's time.
 2. With refinement (G generations) on the ``--refine-lots`` largest of those lots, once on 1
@@ -71,7 +72,8 @@ def placement(prompt: str) -> dict:
         "all_feasible": all(r["infeasible"] == "0" for r in done),
         "batch_wall_s": round(t["total"], 3), "rate_plants_per_min": round(60.0 * plants / t["total"]),
         "cluster_start_s": round(t["cluster_start"], 3),
-        "read_s": round(t["read"], 3), "lots_s": round(t["lots"], 3), "merge_s": round(t["merge"], 3),
+        "read_s": round(t["read"], 3), "prepare_s": round(t["prepare"], 3), "lots_s": round(t["lots"], 3),
+        "cluster_stop_s": round(t["cluster_stop"], 3), "merge_s": round(t["merge"], 3),
         "lot_stages_s": {k: round(v, 3) for k, v in result["lot_stages_s"].items()},
         "lot_wall_s_sum": round(sum(float(r["wall_s"]) for r in done), 3),
         "city_glb_bytes": glb_bytes,

@@ -112,7 +112,7 @@ def run(ctx: Context) -> dict[str, Any]:
     """ΔL per depth beside ISO 9613-2, and the sensitivity table."""
     conf = settings(ctx)
     units = Units(ctx.out, NAME, {"settings": conf, "quick": ctx.quick})
-    depths = [
+    depths: list[dict[str, Any]] = [
         units.get(f"depth_{d:g}", belt_attenuation_db, d) | {"iso_db": iso_foliage_db(d)}
         for d in conf["depths_m"]
     ]
@@ -122,7 +122,8 @@ def run(ctx: Context) -> dict[str, Any]:
         default = getattr(DEFAULT_CONFIG, name)
         for factor in FACTORS:
             value = min(default * factor, 1.0)
-            config = dataclasses.replace(DEFAULT_CONFIG, **{name: value})
+            override: dict[str, Any] = {name: value}
+            config = dataclasses.replace(DEFAULT_CONFIG, **override)
             r = units.get(
                 f"{name}_{factor:g}",
                 belt_attenuation_db,

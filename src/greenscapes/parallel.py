@@ -199,12 +199,52 @@ def _dask_values(candidate: tuple[np.ndarray, np.ndarray], job: EvaluationJob) -
     return _DASK_WORKERS[key].values(*candidate)
 
 
+#: The ``distributed`` settings of the project's own LocalClusters (a running scheduler keeps its
+#: own), measured with ``benchmarks/bench_batch.py --skip-refine`` (placement, 34 lots, 2 workers):
+#:
+#: - The nanny starts each worker with ``MALLOC_TRIM_THRESHOLD_=65536``, which fixes glibc's
+#:   thresholds, so every raster of a lot is mmapped afresh and faulted in page by page: the lots
+#:   took twice their time in a plain process (4.5–4.9 s against 2.2–2.3 s, summed); the worker
+#:   keeps the nanny's one-thread settings for the BLAS and OpenMP, without it.
+#: - The lots (and a generation's candidates) are independent root tasks: with the scheduler's
+#:   queuing (worker-saturation 1.1) a worker waits a round trip to the scheduler between two of
+#:   them; without it every task is assigned at once and work stealing evens the load. The workers'
+#:   statistical profiler samples every thread's stack each 10 ms, under the GIL. The lots' wall
+#:   3.40 s with both, 2.95 s without the profiler, 1.91 s without either.
+#: - Workers started by the forkserver end with ``os._exit`` once closed, where spawned ones
+#:   finalise an interpreter holding the whole pipeline (about 1,500 modules): the cluster's close
+#:   took 0.57 s, with the forkserver 0.06 s. Where the platform has no forkserver, distributed's
+#:   default (spawn) stays.
+LOCAL_CLUSTER_CONFIG: dict[str, Any] = {
+    "distributed.nanny.pre-spawn-environ": {
+        "OMP_NUM_THREADS": 1,
+        "MKL_NUM_THREADS": 1,
+        "OPENBLAS_NUM_THREADS": 1,
+    },
+    "distributed.scheduler.worker-saturation": float("inf"),
+    "distributed.worker.profile.enabled": False,
+}
+if "forkserver" in multiprocessing.get_all_start_methods():
+    LOCAL_CLUSTER_CONFIG["distributed.worker.multiprocessing-method"] = "forkserver"
+
+
+def local_cluster(workers: int | None, dashboard_address: str | None) -> Any:
+    """A ``distributed`` LocalCluster of ``workers`` single-threaded processes (None: one per core)
+    with :data:`LOCAL_CLUSTER_CONFIG`; ``dashboard_address`` None serves no dashboard."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                            dashboard_address=dashboard_address)  # fmt: skip
+
+
 class DaskExecutor:
     """Candidates on a Dask cluster: a LocalCluster of ``workers`` processes, or ``scheduler``."""
 
     def __init__(self, job: EvaluationJob, workers: int | None = None, scheduler: str | None = None) -> None:
         try:
-            from distributed import Client, LocalCluster
+            from distributed import Client
         except ImportError:
             raise ConfigError(
                 "--executor dask needs the dask extra: pip install 'greenscapes[dask]'"
@@ -212,8 +252,7 @@ class DaskExecutor:
         self._cluster = None
         try:
             if scheduler is None:
-                self._cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                             processes=True, dashboard_address=None)  # fmt: skip
+                self._cluster = local_cluster(workers, dashboard_address=None)
                 self.client = Client(self._cluster)
             else:
                 self.client = Client(scheduler, timeout="10s")

@@ -77,13 +77,10 @@ def _check_dask() -> None:
 
 
 def _warm_up_client() -> None:
-    """Import what the client runs after the lots (the merge's pandas, matplotlib, glTF and
-    GeoPackage writers), counted in the cluster start as the workers' warm-up is."""
+    """Import what the client runs after the lots (the merge's pandas, glTF and GeoPackage writers;
+    a worker draws the city map), counted in the cluster start as the workers' warm-up is."""
     from greenscapes.batch import city_map, city_scene  # noqa: F401
     from greenscapes.export import gpkg  # noqa: F401
-    from greenscapes.report.plots import pyplot
-
-    pyplot()
 
 
 def _check(path: Path, request: BatchRequest, out_dir: Path, map_metric: str) -> None:
@@ -116,7 +113,9 @@ def _client(spec: ClusterSpec, progress: Progress) -> Iterator[Any]:
     """A ``distributed`` client of a new LocalCluster or of the scheduler ``spec`` names."""
     import importlib.util
 
-    from distributed import Client, LocalCluster
+    from distributed import Client
+
+    from greenscapes.parallel import local_cluster
 
     _warm_up_client()
     cluster = None
@@ -124,8 +123,7 @@ def _client(spec: ClusterSpec, progress: Progress) -> Iterator[Any]:
     try:
         if spec.scheduler is None:
             served = importlib.util.find_spec("bokeh") is not None
-            cluster = LocalCluster(n_workers=spec.workers or os.cpu_count() or 1, threads_per_worker=1,
-                                   processes=True, dashboard_address=":0")  # fmt: skip
+            cluster = local_cluster(spec.workers, dashboard_address=":0")
             client = Client(cluster)
         else:
             client = Client(spec.scheduler, timeout="10s")
@@ -162,7 +160,8 @@ def run_batch(
     dict
         ``lots`` (selected), ``designed`` (run now), ``resumed`` (finished before), ``done``,
         ``failed``, ``skipped``, ``plants``, ``rows`` (summary.csv's rows) and ``timings_s``
-        (``read``, ``cluster_start``, ``lots``, ``merge``, ``total`` without the cluster start),
+        (``read``, ``prepare`` (the lots' keys, resume checks and windows), ``cluster_start``, ``lots``,
+        ``cluster_stop``, ``merge``, ``total`` without the cluster start),
         ``lot_stages_s`` (wall time per stage summed over the lots designed now).
 
     Raises
@@ -184,6 +183,7 @@ def run_batch(
         index = FeatureIndex(read)
         info["detail"] = f"{len(read.features)} features, {len(choices)} lots"
     timings["read"] = time.perf_counter() - t_start
+    t_prepare = time.perf_counter()
     sha = sha256_file(path)
     configuration = {"request": request.to_json(), "site": repr(config)}
     lots_dir = out_dir / LOTS_DIR
@@ -201,6 +201,7 @@ def run_batch(
         seed = lot_seed(choice.lot_id, request.seed)
         tasks.append(LotTask(choice.lot_id, choice.name, window, request, config, seed, folder, key))
     t0 = time.perf_counter()
+    timings["prepare"] = t0 - t_prepare
     with _client(cluster or ClusterSpec(), progress) as client:
         client.run(warm_up, request, config)
         timings["cluster_start"] = time.perf_counter() - t0
@@ -210,14 +211,16 @@ def run_batch(
         write_json(out_dir / "manifest.json", record)  # first: the folder is a batch's from now on
         t_lots = time.perf_counter()
         records |= _run_tasks(client, tasks, len(records), progress)
-        timings["lots"] = time.perf_counter() - t_lots
-    _remove_stale_staging(lots_dir)
-    t_merge = time.perf_counter()
-    rows = _rows(choices, records)
-    with progress.step("district outputs merged"):
-        plants = _merge(out_dir, choices, rows, records, request, map_metric,
-                        {"file": str(path.resolve()), "sha256": sha})  # fmt: skip
-    timings["merge"] = time.perf_counter() - t_merge
+        t_merge = time.perf_counter()
+        timings["lots"] = t_merge - t_lots
+        _remove_stale_staging(lots_dir)
+        rows = _rows(choices, records)
+        with progress.step("district outputs merged"):
+            plants = _merge(client, out_dir, choices, rows, records, request, map_metric,
+                            {"file": str(path.resolve()), "sha256": sha})  # fmt: skip
+        t_stop = time.perf_counter()
+        timings["merge"] = t_stop - t_merge
+    timings["cluster_stop"] = time.perf_counter() - t_stop
     timings["total"] = time.perf_counter() - t_start - timings["cluster_start"]
     counts = {status: sum(r["status"] == status for r in rows) for status in (DONE, FAILED, SKIPPED)}
     stages: dict[str, float] = {}
@@ -281,6 +284,7 @@ def _rows(choices: list[LotChoice], records: dict[str, dict[str, Any]]) -> list[
 
 
 def _merge(
+    client: Any,
     out_dir: Path,
     choices: list[LotChoice],
     rows: list[dict[str, Any]],
@@ -290,7 +294,9 @@ def _merge(
     source: dict[str, Any],
 ) -> int:
     """Write the merged outputs (module docstring, step 5) from the lots' ``records`` (with their
-    outputs when placed now); returns the number of plants."""
+    outputs when placed now); returns the number of plants. The city map is drawn on a worker of
+    ``client`` while the client writes the other files (matplotlib holds the GIL: half the merge's
+    time, 0.4–0.7 s for central Helsinki)."""
     from greenscapes.batch.city_map import city_map_picture
     from greenscapes.batch.city_scene import city_scene_glb
     from greenscapes.batch.merge import (
@@ -317,6 +323,9 @@ def _merge(
     write_atomic(out_dir / "summary.csv", rows_csv(rows, summary_columns(request.refine)))
     members = source | {"crs": frame.crs, "lots": [lot_id for lot_id, _ in outputs]}
     plants = merged_features([(lot_id, out["layout"]) for lot_id, out in outputs])
+    picture = out_dir / ".city_map.staging.png"
+    lots = [(r, c.feature.geometry) for c, r in zip(choices, rows, strict=True)]
+    drawn = client.submit(city_map_picture, lots, plants, frame, map_metric, picture, pure=False)
     write_atomic(out_dir / "layout.geojson", feature_collection_text(plants, {"greenscapes_batch": members}))
     inventory = district_inventory([(lot_id, out["inventory"]) for lot_id, out in outputs], frame)
     exports = out_dir / "exports"
@@ -328,8 +337,6 @@ def _merge(
         os.replace(staging, exports / GPKG_FILE)
     glb = city_scene_glb(plants, [c.feature.geometry for c, _ in done], frame, load_library())
     write_atomic(out_dir / "scene.glb", glb)
-    picture = out_dir / ".city_map.staging.png"
-    city_map_picture([(r, c.feature.geometry) for c, r in zip(choices, rows, strict=True)], plants, frame,
-                     map_metric, picture)  # fmt: skip
+    drawn.result()
     os.replace(picture, out_dir / "city_map.png")
     return len(plants)

@@ -295,10 +295,15 @@ def warm_up(request: BatchRequest, config: SiteConfig) -> None:
     """Place the embedded demo site with the batch's request (placement only) and configuration
     into a temporary folder, deleted after: a worker then has imported the pipeline and the
     writers, read the species library, run the style's code paths and loaded its compiled kernels
-    (numba's cache) before its first lot, so that a lot's wall time is its own."""
+    (numba's cache) before its first lot, so that a lot's wall time is its own; and imported the
+    city map's matplotlib, which the merge draws on a worker."""
     import dataclasses
     import tempfile
 
+    from greenscapes.batch import city_map  # noqa: F401
+    from greenscapes.report.plots import pyplot
+
+    pyplot()
     from greenscapes.pipeline.site import DEMO_LOT, DEMO_SITE
     from greenscapes.site.lot import LotSpec
     from greenscapes.site.read import read_site_features

@@ -267,25 +267,35 @@ def _spread(
     return _medoids(candidates, clear, chosen, passes)
 
 
-def _medoids(candidates: np.ndarray, clear: np.ndarray, chosen: list[int], passes: Callable[[int], bool]) -> list[int]:
+def _medoids(
+    candidates: np.ndarray, clear: np.ndarray, chosen: list[int], passes: Callable[[int], bool]
+) -> list[int]:
     """The chosen indices moved to the medoids of their Voronoi cells over the candidates (rule 6)."""
     for _ in range(MEDOID_ROUNDS):
-        to_chosen = np.hypot(*(candidates[:, None, :] - candidates[chosen][None, :, :]).transpose(2, 0, 1))
-        cell = np.argmin(to_chosen, axis=1)
-        moved = [_cell_medoid(candidates, clear, np.flatnonzero(cell == j), passes) for j in range(len(chosen))]
+        cell = np.argmin(_distances_m(candidates, candidates[chosen]), axis=1)
+        moved = [
+            _cell_medoid(candidates, clear, np.flatnonzero(cell == j), passes) for j in range(len(chosen))
+        ]
         if moved == chosen:
             break
         chosen = moved
     return chosen
 
 
-def _cell_medoid(candidates: np.ndarray, clear: np.ndarray, members: np.ndarray, passes: Callable[[int], bool]) -> int:
+def _cell_medoid(
+    candidates: np.ndarray, clear: np.ndarray, members: np.ndarray, passes: Callable[[int], bool]
+) -> int:
     """The member of a cell (its candidate indices, ascending) of least summed distance to the cell,
     from its clear members when it has some, passing ones first (rule 6)."""
     pool = members[clear[members]] if clear[members].any() else members
-    sums = np.hypot(*(candidates[pool][:, None, :] - candidates[members][None, :, :]).transpose(2, 0, 1)).sum(axis=1)
+    sums = _distances_m(candidates[pool], candidates[members]).sum(axis=1)
     order = pool[np.lexsort((pool, sums))]
     return next((int(i) for i in order if passes(int(i))), int(order[0]))
+
+
+def _distances_m(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(n, m) distances [m] between the points of a (n, 2) and b (m, 2)."""
+    return np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])
 
 
 def _weighted_argmax(value: np.ndarray, weight: Callable[[int], float]) -> int:
