@@ -140,10 +140,13 @@ class Placer:
         rule holds against all. With ``first``, the first instance found that it breaks the rule
         with (enough to tell whether it fits)."""
         cx, cy = self._cell(x, y)
-        reach = 1 + int(clearance_m // (2.0 * self.max_radius_m)) + 1
         # f against each class, in the candidate's group and out of it
         own = [pair_factor(cls, c, True, touch, between) for c in range(len(PLANT_CLASSES))]
         other = [pair_factor(cls, c, False, touch, between) for c in range(len(PLANT_CLASSES))]
+        # every need is at most f_max·(r + r_max) + clearance; a crown nearer than that stands at
+        # most ⌈need / cell⌉ cells away
+        f_max = max(1.0, *own, *other)
+        reach = math.ceil((f_max * (r + self.max_radius_m) + clearance_m) / (2.0 * self.max_radius_m))
         groups, classes, radii, xy, cells = self.group, self.cls, self.radius, self.xy, self._cells
         worst: tuple[int, float] | None = None
         short_m = 0.0

@@ -69,7 +69,7 @@ from greenscapes.sim.shadow_propagation import (
     propagate,
     voxelize_crowns,
 )
-from greenscapes.site.raster import Masks
+from greenscapes.site.raster import Masks, polygon_mappings
 from greenscapes.site.site import Site
 
 if TYPE_CHECKING:
@@ -206,8 +206,9 @@ def building_shadow_raster(site: Site, grid: Grid, sun_vector: np.ndarray) -> np
     if not shapes:
         return np.zeros(grid.shape, dtype=bool)
     burnt = rasterize(
-        ((g, 1) for g in shapes), out_shape=grid.shape, transform=grid.pixel_to_world, fill=0, dtype="uint8"
-    )
+        ((g, 1) for g in polygon_mappings(shapes)), out_shape=grid.shape, transform=grid.pixel_to_world,
+        fill=0, dtype="uint8",
+    )  # fmt: skip
     return burnt.astype(bool)
 
 

@@ -15,12 +15,14 @@ and computed on the lot's box grown by the setback's reach (:mod:`~greenscapes.s
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import shapely
 from rasterio.features import rasterize
+from shapely.geometry.base import BaseGeometry
 
 from greenscapes.config import SiteConfig
 from greenscapes.errors import ConfigError
@@ -51,6 +53,7 @@ PALETTE_RGB: Mapping[str, tuple[int, int, int]] = {
 }
 
 _EXCLUDED_IDS = np.array([CLASS_ID[c] for c in EXCLUDED_CLASSES], dtype=np.uint8)
+_POLYGONAL = (shapely.GeometryType.POLYGON, shapely.GeometryType.MULTIPOLYGON)
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,6 +138,33 @@ def site_grid(site: Site, config: SiteConfig) -> Grid:
     return grid
 
 
+def polygon_mappings(geoms: Sequence[BaseGeometry]) -> list[Any]:
+    """The geometries as rasterio takes them: each non-empty (multi)polygon as a GeoJSON-like
+    ``MultiPolygon`` mapping built from its coordinate arrays in bulk, any other geometry as it is.
+
+    The same coordinates as ``__geo_interface__`` gives, without walking every ring in Python
+    (shapely's mapping took 0.3 s of the 0.5 s rasterio spent on the 34 lots of central Helsinki).
+    """
+    array = np.empty(len(geoms), dtype=object)
+    array[:] = list(geoms)
+    out: list[Any] = list(geoms)
+    polygonal = np.isin(shapely.get_type_id(array), _POLYGONAL) & ~shapely.is_empty(array)
+    index = np.flatnonzero(polygonal)
+    parts, owner = shapely.get_parts(array[index], return_index=True)
+    rings, ring_part = shapely.get_rings(parts, return_index=True)
+    xy, ring_of = shapely.get_coordinates(rings, return_index=True)
+    ends = np.cumsum(np.bincount(ring_of, minlength=len(rings)))[:-1]
+    polygons: list[list[list[list[float]]]] = [[] for _ in parts]
+    for ring, p in zip(np.split(xy, ends), ring_part.tolist(), strict=True):
+        polygons[p].append(ring.tolist())
+    multi: list[list[Any]] = [[] for _ in index]
+    for polygon, o in zip(polygons, owner.tolist(), strict=True):
+        multi[o].append(polygon)
+    for k, i in enumerate(index.tolist()):
+        out[i] = {"type": "MultiPolygon", "coordinates": multi[k]}
+    return out
+
+
 def rasterize_site(
     site: Site, config: SiteConfig, standing: tuple[np.ndarray, np.ndarray] | None = None
 ) -> Masks:
@@ -150,16 +180,16 @@ def rasterize_site(
     """
     grid = site_grid(site, config)
     to_world = grid.pixel_to_world
-    lot = rasterize([(site.lot, 1)], out_shape=grid.shape, transform=to_world, fill=0, dtype="uint8").astype(
-        bool
-    )
+    lot_shape = polygon_mappings([site.lot])[0]
+    lot = rasterize([(lot_shape, 1)], out_shape=grid.shape, transform=to_world, fill=0, dtype="uint8") > 0
     classes = np.where(lot, CLASS_ID["grass"], CLASS_ID["context"]).astype(np.uint8)
     shapes = sorted(
         ((r.footprint, CLASS_ID[r.cls]) for r in site.regions if r.cls in CLASS_ID),
         key=lambda s: s[1],
     )
     if shapes:
-        burnt = rasterize(shapes, out_shape=grid.shape, transform=to_world, fill=255, dtype="uint8")
+        mapped = zip(polygon_mappings([g for g, _ in shapes]), (v for _, v in shapes), strict=True)
+        burnt = rasterize(mapped, out_shape=grid.shape, transform=to_world, fill=255, dtype="uint8")
         classes = np.where(burnt != 255, burnt, classes)
     classes[~lot & (classes == CLASS_ID["grass"])] = CLASS_ID["context"]
     crowns = _crown_discs(grid, standing)
@@ -184,8 +214,8 @@ def _crown_discs(grid: Grid, standing: tuple[np.ndarray, np.ndarray] | None) -> 
     if standing is None or not len(standing[0]):
         return crowns
     discs = shapely.buffer(shapely.points(np.asarray(standing[0], dtype=float)), np.asarray(standing[1]))
-    burnt = rasterize([(d, 1) for d in discs], out_shape=grid.shape, transform=grid.pixel_to_world, fill=0,
-                      dtype="uint8")  # fmt: skip
+    burnt = rasterize([(d, 1) for d in polygon_mappings(discs)], out_shape=grid.shape,
+                      transform=grid.pixel_to_world, fill=0, dtype="uint8")  # fmt: skip
     return burnt.astype(bool)
 
 
