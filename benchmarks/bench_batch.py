@@ -9,7 +9,8 @@
    minute of batch wall time (the read of the file, the lots, the cluster's shutdown and the merged
    outputs; the cluster
    start and the workers' warm-up reported apart), the per-lot time per stage (summed over the
-   lots) and the merge's time.
+   lots), the merge's time and the sizes of the district's scene.glb, CDSM (pixels and bytes) and
+   CityJSON.
 2. With refinement (G generations) on the ``--refine-lots`` largest of those lots, once on 1
    worker and once on 2: the lots' wall time, the speed-up and each lot's refined / prior cost
    ratio from summary.csv, and whether both runs wrote the same summary (``wall_s`` aside).
@@ -29,10 +30,14 @@ import tempfile
 import time
 from pathlib import Path
 
+import rasterio
+
 from greenscapes.batch.lots import LotQuery, select_lots
 from greenscapes.batch.runner import ClusterSpec, run_batch
 from greenscapes.batch.task import BATCH_RESOLUTION_M, PLACEMENT_MARGIN_M, BatchRequest
 from greenscapes.config import SiteConfig
+from greenscapes.export.canopy_rasters import CDSM_FILE
+from greenscapes.export.cityjson import CITYJSON_FILE
 from greenscapes.site.read import read_features
 
 HELSINKI = Path(__file__).resolve().parents[2] / "shared" / "data" / "osm" / "helsinki_center.osm.pbf"
@@ -59,6 +64,10 @@ def placement(prompt: str) -> dict:
         )
         rows = _summary(out)
         glb_bytes = (out / "scene.glb").stat().st_size
+        with rasterio.open(out / "exports" / CDSM_FILE) as cdsm:
+            cdsm_px = [cdsm.width, cdsm.height]
+        cdsm_bytes = (out / "exports" / CDSM_FILE).stat().st_size
+        cityjson_bytes = (out / "exports" / CITYJSON_FILE).stat().st_size
     done = [r for r in rows if r["status"] == "done"]
     plants = sum(int(r["plants"]) for r in done)
     t = result["timings_s"]
@@ -76,7 +85,8 @@ def placement(prompt: str) -> dict:
         "cluster_stop_s": round(t["cluster_stop"], 3), "merge_s": round(t["merge"], 3),
         "lot_stages_s": {k: round(v, 3) for k, v in result["lot_stages_s"].items()},
         "lot_wall_s_sum": round(sum(float(r["wall_s"]) for r in done), 3),
-        "city_glb_bytes": glb_bytes,
+        "city_glb_bytes": glb_bytes, "district_cdsm_px": cdsm_px, "district_cdsm_bytes": cdsm_bytes,
+        "district_cityjson_bytes": cityjson_bytes,
     }  # fmt: skip
 
 

@@ -17,12 +17,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 import pytest
+import rasterio
+import shapely
 import trimesh
 
 from greenscapes.batch.city_scene import CITY_TRIANGLES, INSTANCING
 from greenscapes.batch.keys import RECORD_FILE, lot_seed
-from greenscapes.batch.lots import LotQuery, parse_bbox, select_lots
+from greenscapes.batch.lots import LotQuery, district_frame, parse_bbox, select_lots
 from greenscapes.batch.runner import ClusterSpec, run_batch
 from greenscapes.batch.task import BatchRequest
 from greenscapes.cli import main
@@ -46,7 +49,8 @@ LOTS = "leisure=park,leisure=garden,landuse=grass"
 PROMPT = "shrub borders along the paths"
 CONFIG = SiteConfig(margin_m=20.0, resolution_m=0.5)
 MERGED = ("summary.csv", "layout.geojson", "scene.glb", "city_map.png", "exports/inventory.csv",
-          "exports/plants.gpkg")  # fmt: skip
+          "exports/plants.gpkg", "exports/cdsm.tif", "exports/tdsm.tif",
+          "exports/scene.city.json")  # fmt: skip
 
 
 def _batch(out: Path, bbox: str = BBOX, cluster: ClusterSpec | None = None, min_area: float = 500.0) -> dict:
@@ -196,6 +200,59 @@ def test_city_scene_instances_one_light_mesh_per_species(clean: tuple[Path, dict
 
         report = _validator_report(out / "scene.glb", tmp_path)
         assert report["numErrors"] == 0, report["messages"]
+
+
+def test_district_rasters_and_cityjson_hold_every_plant_of_the_inventory(clean: tuple[Path, dict]) -> None:
+    """The CDSM/TDSM on 1 m pixels in the district frame's UTM zone cover every designed lot; at each
+    plant's
+    centre pixel the CDSM is at least its top minus the drop h·(1 − √(1 − (δ/min(a, b))²)) of the
+    crown over δ = r/√2 (half a pixel diagonal: the farthest a pixel centre lies from the plant's),
+    for crowns wider than δ (another crown can only raise it), and nowhere above the tallest top.
+    The CityJSON reads in cjio with one SolitaryVegetationObject per plant and one LandUse per lot."""
+    from tests.test_exports import _CJIO_READ
+
+    out, _ = clean
+    exports = out / "exports"
+    choices = select_lots(read_features(HELSINKI), LotQuery.parse(LOTS, BBOX, 500.0))
+    frame = district_frame([c.feature.geometry for c in choices])
+    done = [r["lot_id"] for r in _rows(out) if r["status"] == "done"]
+    inventory = pd.read_csv(exports / "inventory.csv")
+    with rasterio.open(exports / "cdsm.tif") as cdsm_file, rasterio.open(exports / "tdsm.tif") as tdsm_file:
+        assert cdsm_file.crs.to_epsg() == tdsm_file.crs.to_epsg() == frame.epsg
+        assert cdsm_file.transform == tdsm_file.transform and cdsm_file.shape == tdsm_file.shape
+        assert cdsm_file.res == (1.0, 1.0) and cdsm_file.dtypes == ("float32",) and cdsm_file.nodata is None
+        lots = frame.to_local(
+            np.array([c.feature.geometry for c in choices if c.lot_id in done], dtype=object)
+        )
+        x0, y0, x1, y1 = shapely.total_bounds(lots) + np.tile(frame.origin_xy_m, 2)
+        left, bottom, right, top = cdsm_file.bounds
+        assert left <= x0 and bottom <= y0 and right >= x1 and top >= y1
+        cdsm, tdsm = cdsm_file.read(1), tdsm_file.read(1)
+        xy = inventory["x_m"].to_numpy(), inventory["y_m"].to_numpy()
+        rows, cols = np.asarray(rasterio.transform.rowcol(cdsm_file.transform, *xy))
+    t, base = inventory["total_height_m"].to_numpy(), inventory["crown_base_height_m"].to_numpy()
+    half = 0.5 * (t - base)
+    radius = 0.5 * np.minimum(inventory["crown_width_ew_m"], inventory["crown_width_ns_m"]).to_numpy()
+    delta = 1.0 / np.sqrt(2.0)
+    wide = radius > delta
+    drop = half[wide] * (1.0 - np.sqrt(1.0 - (delta / radius[wide]) ** 2))
+    assert wide.sum() > 0.9 * len(inventory)
+    assert (cdsm[rows, cols][wide] >= t[wide] - drop - 1e-4).all()
+    assert cdsm.max() <= t.max() + 1e-4 and cdsm.max() >= (t[wide] - drop).max() - 1e-4
+    assert (tdsm[cdsm == 0] == 0).all() and (tdsm <= cdsm).all()
+    bases = np.unique(tdsm[cdsm > 0])  # each a plant's crown base (float32)
+    assert (np.abs(bases[:, None] - base[None, :]).min(axis=1) <= 1e-5).all()
+    path = exports / "scene.city.json"
+    read = subprocess.run(
+        [sys.executable, "-c", _CJIO_READ, str(path)], capture_output=True, text=True, check=True
+    )
+    assert json.loads(read.stdout) == {"version": "2.0", "epsg": frame.epsg, "vegetation": len(inventory)}
+    objects = load_json(path)["CityObjects"]
+    plants = {k: o for k, o in objects.items() if o["type"] == "SolitaryVegetationObject"}
+    assert list(plants) == [f"plant-{i}" for i in inventory["tree_id"]]
+    assert [p["attributes"]["species"] for p in plants.values()] == inventory["species"].tolist()
+    assert [p["attributes"]["height"] for p in plants.values()] == inventory["total_height_m"].tolist()
+    assert [o["attributes"]["osm_id"] for o in objects.values() if o["type"] == "LandUse"] == done
 
 
 def test_rerun_skips_finished_lots_and_rebuilds_the_same_outputs(

@@ -20,10 +20,23 @@ import rasterio
 
 from greenscapes.cli import build_parser, main
 from greenscapes.config import SiteConfig
-from greenscapes.export.canopy_rasters import CDSM_FILE, TDSM_FILE
-from greenscapes.export.cityjson import CITYJSON_FILE, SCALE_M
+from greenscapes.export.canopy_rasters import (
+    CDSM_DESCRIPTION,
+    CDSM_FILE,
+    DISTRICT_RESOLUTION_M,
+    TDSM_DESCRIPTION,
+    TDSM_FILE,
+    inventory_crowns,
+    write_district_rasters,
+)
+from greenscapes.export.cityjson import (
+    CITYJSON_FILE,
+    SCALE_M,
+    cityjson_document,
+    district_cityjson_document,
+)
 from greenscapes.export.gpkg import ELLIPSE_VERTICES, GPKG_FILE
-from greenscapes.export.inventory import COLUMNS, INVENTORY_FILE, dbh_coefficients
+from greenscapes.export.inventory import COLUMNS, INVENTORY_FILE, dbh_coefficients, inventory_table
 from greenscapes.export.rasters import utm_geotransform
 from greenscapes.pipeline import LoadedSite, load_site, style_scene
 from greenscapes.pipeline.export import EXPORT_FORMATS, write_exports
@@ -96,6 +109,81 @@ def test_cdsm_and_tdsm_are_umep_height_rasters_on_the_site_grid(scene: Scene, ex
     far = np.argmax(np.min(np.hypot(*(xy[:, None, :] - centres[None, :, :2]).transpose(2, 0, 1)), axis=1))
     assert np.min(np.hypot(*(xy[far] - centres[:, :2]).T)) > axes[:, :2].max()
     assert cdsm.ravel()[np.ravel_multi_index((rows.ravel()[far], cols.ravel()[far]), cdsm.shape)] == 0.0
+
+
+def test_an_inventory_plant_rasterises_to_its_hand_computed_heights(tmp_path: Path) -> None:
+    """One plant at a pixel centre of the 1 m district grid: crown 6 m east–west (a = 3), 4 m
+    north–south (b = 2), from 2 m to 8 m (cz = 5, h = 3); its lot's bounds are smaller than the
+    crown, which the grid covers whole: x ∈ [x − 3, x + 3] → 7 columns, y ∈ [y − 2, y + 2] → 5 rows,
+    edges on whole metres."""
+    x, y = 386010.5, 6672010.5
+    table = pd.DataFrame({"x_m": [x], "y_m": [y], "total_height_m": [8.0], "crown_base_height_m": [2.0],
+                          "crown_width_ew_m": [6.0], "crown_width_ns_m": [4.0]})  # fmt: skip
+    centres, axes = inventory_crowns(table)
+    assert centres.tolist() == [[x, y, 5.0]] and axes.tolist() == [[3.0, 2.0, 3.0]]
+    paths = tmp_path / CDSM_FILE, tmp_path / TDSM_FILE
+    grid = write_district_rasters(table, (x - 1.0, y - 1.0, x + 1.0, y + 1.0), "EPSG:32635", paths)
+    with rasterio.open(paths[0]) as cdsm_file, rasterio.open(paths[1]) as tdsm_file:
+        for f, description in ((cdsm_file, CDSM_DESCRIPTION), (tdsm_file, TDSM_DESCRIPTION)):
+            assert f.crs.to_epsg() == 32635 and f.count == 1 and f.dtypes == ("float32",) and f.nodata is None
+            assert f.descriptions == (description,) and f.tags(1)["units"] == "m"
+            assert f.profile["compress"] == "deflate" and f.transform == grid.pixel_to_world
+            assert f.res == (DISTRICT_RESOLUTION_M, DISTRICT_RESOLUTION_M)
+            assert tuple(f.bounds) == (386007.0, 6672008.0, 386014.0, 6672013.0)
+        cdsm, tdsm = cdsm_file.read(1), tdsm_file.read(1)
+
+        def at(raster: np.ndarray, dx_m: float, dy_m: float) -> float:
+            return float(raster[cdsm_file.index(x + dx_m, y + dy_m)])
+
+        assert at(cdsm, 0, 0) == 8.0 and at(tdsm, 0, 0) == 2.0  # q = 1: the top c, the base c·ρ
+        assert at(cdsm, 1, 0) == pytest.approx(5.0 + 3.0 * math.sqrt(8 / 9))  # q = 1 − (1/3)²
+        assert at(cdsm, -2, 1) == pytest.approx(5.0 + 3.0 * math.sqrt(11 / 36))  # q = 1 − 4/9 − 1/4
+        assert at(tdsm, -2, 1) == 2.0
+        assert at(cdsm, 3, 0) == at(cdsm, 0, -2) == at(tdsm, 3, 0) == 0.0  # on the crown's rim: q = 0
+    # pixel centres with (dx/3)² + (dy/2)² < 1: 5 in the row of the centre, 5 in each row beside it
+    assert (cdsm > 0).sum() == (tdsm > 0).sum() == 15
+
+
+def test_inventory_crowns_are_the_scene_crowns(scene: Scene) -> None:
+    """The crowns from a real scene's inventory are :meth:`Scene.crowns` in UTM, to the inventory's
+    rounding: each column is rounded to 1 mm, so x, y, the widths' halves, (t ± β)/2 are off by at
+    most 0.5 mm."""
+    centres, axes = inventory_crowns(inventory_table(scene))
+    expected_centres, expected_axes = scene.crowns()
+    expected_centres[:, :2] += scene.static.site.frame.origin_xy_m
+    assert len(centres) == len(scene) > 50
+    assert np.abs(centres - expected_centres).max() <= 5e-4 + 1e-9
+    assert np.abs(axes - expected_axes).max() <= 5e-4 + 1e-9
+
+
+def test_district_cityjson_of_a_scene_inventory_has_the_scene_plants(scene: Scene) -> None:
+    """The district document of one lot's inventory describes the plants as the single-lot one:
+    the same ids, templates, anchors and attributes, the scales (s_xy, s_z) = ((a + b)/(a_j + b_j),
+    c/c_j) recovered from sizes rounded to 1 mm: a + b and c are off by at most 0.5 mm, so by 5e-4
+    relative on sizes over 1 m; the rounded attributes to 1 mm."""
+    z = scene.z
+    assert min((z[:, 0] + z[:, 1]).min(), z[:, 2].min()) > 1.0
+    site, frame = scene.static.site, scene.static.site.frame
+    lot = (site.lot_id, site.lot_name, frame.to_lonlat(site.lot))
+    district = district_cityjson_document(inventory_table(scene), [lot], frame, scene.static.library)
+    single = cityjson_document(scene)
+    plants = {k: v for k, v in single["CityObjects"].items() if v["type"] == "SolitaryVegetationObject"}
+    assert [k for k in district["CityObjects"] if k.startswith("plant-")] == list(plants)
+    assert district["geometry-templates"] == single["geometry-templates"]
+    assert district["transform"] == single["transform"]
+    lots = [o for o in district["CityObjects"].values() if o["type"] == "LandUse"]
+    assert [o["attributes"] for o in lots] == [single["CityObjects"]["lot"]["attributes"]]
+    for key, plant in plants.items():
+        other = district["CityObjects"][key]
+        got, want = other["geometry"][0], plant["geometry"][0]
+        assert got["template"] == want["template"]
+        assert district["vertices"][got["boundaries"][0]] == single["vertices"][want["boundaries"][0]]
+        assert np.allclose(got["transformationMatrix"], want["transformationMatrix"], rtol=5e-4, atol=0)
+        for name, value in plant["attributes"].items():
+            if isinstance(value, float):
+                assert other["attributes"][name] == pytest.approx(value, abs=1e-3 + 1e-9)
+            else:
+                assert other["attributes"][name] == value
 
 
 def test_inventory_csv_reads_back_with_units_and_a_dbh_from_the_crown(scene: Scene, exported: Path) -> None:

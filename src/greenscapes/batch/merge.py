@@ -12,7 +12,11 @@ measurement (a resumed lot keeps the time of the run that designed it).
   one feature a line (:func:`~greenscapes.export.geojson.feature_collection_text`);
 - ``exports/inventory.csv`` and ``exports/plants.gpkg``: the tree inventory of the district
   (:func:`~greenscapes.export.inventory.inventory_table`'s columns after ``lot_id``; ``tree_id``
-  numbered through the district; ``x_m``, ``y_m`` in the district's UTM CRS).
+  numbered through the district; ``x_m``, ``y_m`` in the district's UTM CRS);
+- ``exports/cdsm.tif``, ``exports/tdsm.tif`` and ``exports/scene.city.json``: the district's
+  canopy and trunk-zone heights on 1 m pixels over its designed lots and crowns and its CityJSON
+  (plants and designed lots), in the district's UTM CRS, from that inventory
+  (:func:`write_district_exports`).
 
 A lot placed in this run hands its features and its inventory table to the merge in memory
 (:data:`~greenscapes.batch.task.OUTPUTS`); a lot finished before is read from its folder
@@ -30,6 +34,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import shapely
 
 from greenscapes.geo import LocalFrame
 from greenscapes.plants.species import PLANT_CLASSES
@@ -37,6 +42,7 @@ from greenscapes.site.geojson import load_json
 
 if TYPE_CHECKING:
     import pandas as pd
+    from shapely.geometry.base import BaseGeometry
 
 #: Columns of summary.csv before the metrics.
 _LEAD = ("lot_id", "name", "area_m2", "status", "reason", "seed", "style", *PLANT_CLASSES, "plants",
@@ -117,3 +123,35 @@ def district_inventory(lots: list[tuple[str, pd.DataFrame]], frame: LocalFrame) 
         table["y_m"] = np.round(xy[:, 1] + frame.origin_xy_m[1], 3)
         table["tree_id"] = np.arange(1, len(table) + 1)
     return table
+
+
+def write_district_exports(
+    inventory: pd.DataFrame,
+    lots: list[tuple[str, str | None, BaseGeometry]],
+    frame: LocalFrame,
+    paths: tuple[Path, Path, Path],
+) -> None:
+    """Write the district's CDSM, TDSM (:func:`~greenscapes.export.canopy_rasters.
+    write_district_rasters`, over the lots' UTM bounds) and CityJSON (:func:`~greenscapes.export.
+    cityjson.district_cityjson_document`) of its inventory to ``paths``; the batch runs it on a
+    worker, into staging paths.
+
+    Parameters
+    ----------
+    inventory
+        :func:`district_inventory`'s table (not empty).
+    lots
+        (OSM id, name, polygon in EPSG:4326) of each designed lot, in lot order.
+    frame
+        The district's frame: the files' CRS is its UTM zone.
+    paths
+        Where the CDSM, the TDSM and the CityJSON go.
+    """
+    from greenscapes.export.canopy_rasters import write_district_rasters
+    from greenscapes.export.cityjson import write_district_cityjson
+    from greenscapes.plants.species import load_library
+
+    x0, y0, x1, y1 = shapely.total_bounds(frame.to_local(np.array([g for _, _, g in lots], dtype=object)))
+    ox, oy = frame.origin_xy_m
+    write_district_rasters(inventory, (x0 + ox, y0 + oy, x1 + ox, y1 + oy), frame.crs, (paths[0], paths[1]))
+    write_district_cityjson(inventory, lots, frame, load_library(), paths[2])

@@ -17,9 +17,10 @@
    takes its task with it; the scheduler runs it again on another worker (tasks are idempotent).
    A task that kills its worker every time is failed after distributed's ``allowed-failures``.
 5. The merged outputs (:mod:`~greenscapes.batch.merge`, :mod:`~greenscapes.batch.city_scene`,
-   :mod:`~greenscapes.batch.city_map`) are rebuilt in lot order from the lots' outputs (as the
-   tasks returned them, or read from the folders of lots finished before), each file written
-   whole by one rename.
+   :mod:`~greenscapes.batch.city_map`, and the district exports of
+   :mod:`~greenscapes.export.canopy_rasters` and :mod:`~greenscapes.export.cityjson`) are rebuilt
+   in lot order from the lots' outputs (as the tasks returned them, or read from the folders of
+   lots finished before), each file written whole by one rename.
 
 Output folder::
 
@@ -29,7 +30,9 @@ Output folder::
     layout.geojson  every plant of the district, with its lot_id
     scene.glb       the district's plants by instancing (EXT_mesh_gpu_instancing), lots as grass
     city_map.png    lots coloured by --map-metric, plants drawn
-    exports/        inventory.csv and plants.gpkg of the district
+    exports/        the district's inventory.csv and plants.gpkg, its CDSM and TDSM (cdsm.tif,
+                    tdsm.tif: 1 m pixels in its UTM zone) and its CityJSON (scene.city.json:
+                    plants and lots)
     lots/way-ID/    each lot's folder: with refinement the ``greenscapes design`` folder, without
                     it layout.geojson, metrics.json, exports/inventory.csv, manifest.json; and the
                     resume record batch_lot.json
@@ -44,7 +47,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from greenscapes.batch.keys import finished_record, lot_key, lot_seed
 from greenscapes.batch.lots import LotChoice, LotQuery, district_frame, lot_folder_name, select_lots
@@ -53,6 +56,12 @@ from greenscapes.config import SiteConfig
 from greenscapes.errors import ConfigError, InputError
 from greenscapes.export.outdir import check_output_dir, write_json
 from greenscapes.progress import QUIET, Progress
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from shapely.geometry.base import BaseGeometry
+
+    from greenscapes.geo import LocalFrame
 
 #: The batch's command in its manifest.
 COMMAND = "batch"
@@ -294,9 +303,10 @@ def _merge(
     source: dict[str, Any],
 ) -> int:
     """Write the merged outputs (module docstring, step 5) from the lots' ``records`` (with their
-    outputs when placed now); returns the number of plants. The city map is drawn on a worker of
-    ``client`` while the client writes the other files (matplotlib holds the GIL: half the merge's
-    time, 0.4–0.7 s for central Helsinki)."""
+    outputs when placed now); returns the number of plants. The city map, and the district's
+    rasters and CityJSON (:func:`~greenscapes.batch.merge.write_district_exports`), are made on
+    workers of ``client`` while the client writes the other files (matplotlib holds the GIL: half
+    the merge's time, 0.4–0.7 s for central Helsinki), each into a staging file renamed when done."""
     from greenscapes.batch.city_map import city_map_picture
     from greenscapes.batch.city_scene import city_scene_glb
     from greenscapes.batch.merge import (
@@ -329,6 +339,8 @@ def _merge(
     write_atomic(out_dir / "layout.geojson", feature_collection_text(plants, {"greenscapes_batch": members}))
     inventory = district_inventory([(lot_id, out["inventory"]) for lot_id, out in outputs], frame)
     exports = out_dir / "exports"
+    lot_shapes = [(c.lot_id, c.name, c.feature.geometry) for c, _ in done]
+    exported, renames = _submit_district_exports(client, exports, inventory, lot_shapes, frame)
     write_atomic(exports / INVENTORY_FILE, inventory_csv(inventory))
     staging = exports / f".staging.{GPKG_FILE}"
     staging.unlink(missing_ok=True)
@@ -339,4 +351,35 @@ def _merge(
     write_atomic(out_dir / "scene.glb", glb)
     drawn.result()
     os.replace(picture, out_dir / "city_map.png")
+    if exported is not None:
+        exported.result()
+        for staging_path, path in renames:
+            os.replace(staging_path, path)
     return len(plants)
+
+
+def _submit_district_exports(
+    client: Any,
+    exports: Path,
+    inventory: pd.DataFrame,
+    lots: list[tuple[str, str | None, BaseGeometry]],
+    frame: LocalFrame,
+) -> tuple[Any, list[tuple[Path, Path]]]:
+    """Start :func:`~greenscapes.batch.merge.write_district_exports` on a worker of ``client``,
+    into staging files of ``exports`` (stale ones removed first); returns its future (None for an
+    empty inventory: nothing is written) and the (staging, final) paths to rename when it is done."""
+    from greenscapes.batch.merge import write_district_exports
+    from greenscapes.export.canopy_rasters import CDSM_FILE, TDSM_FILE
+    from greenscapes.export.cityjson import CITYJSON_FILE
+
+    renames = [
+        (exports / f".staging.{name}", exports / name) for name in (CDSM_FILE, TDSM_FILE, CITYJSON_FILE)
+    ]
+    for staging_path, _ in renames:
+        staging_path.unlink(missing_ok=True)
+    if not len(inventory):
+        return None, renames
+    exports.mkdir(parents=True, exist_ok=True)
+    cdsm, tdsm, cityjson = (staging_path for staging_path, _ in renames)
+    future = client.submit(write_district_exports, inventory, lots, frame, (cdsm, tdsm, cityjson), pure=False)
+    return future, renames

@@ -296,11 +296,13 @@ def warm_up(request: BatchRequest, config: SiteConfig) -> None:
     into a temporary folder, deleted after: a worker then has imported the pipeline and the
     writers, read the species library, run the style's code paths and loaded its compiled kernels
     (numba's cache) before its first lot, so that a lot's wall time is its own; and imported the
-    city map's matplotlib, which the merge draws on a worker."""
+    city map's matplotlib and the district exports' writers (rasterio, trimesh), which the merge
+    runs on workers."""
     import dataclasses
     import tempfile
 
     from greenscapes.batch import city_map  # noqa: F401
+    from greenscapes.export import canopy_rasters, cityjson  # noqa: F401
     from greenscapes.report.plots import pyplot
 
     pyplot()
