@@ -203,7 +203,9 @@ def _plant_objects(
     (module docstring)."""
     template_of, templates = _templates(library, plants.species)
     objects: dict[str, Any] = {}
-    for k, row in enumerate(plants.table.to_dict("records")):
+    table = plants.table
+    feet = vertices.add(np.column_stack([table["x_m"], table["y_m"], np.zeros(len(table))]))
+    for k, row in enumerate(table.to_dict("records")):
         s_xy, s_z = (float(v) for v in plants.scale[k])
         species = library.species[int(plants.species[k])]
         attributes: dict[str, Any] = {
@@ -222,7 +224,7 @@ def _plant_objects(
                 {
                     "type": "GeometryInstance",
                     "template": template_of[int(plants.species[k])],
-                    "boundaries": vertices.add(np.array([[row["x_m"], row["y_m"], 0.0]])),
+                    "boundaries": [feet[k]],
                     "transformationMatrix": [s_xy, 0.0, 0.0, 0.0, 0.0, s_xy, 0.0, 0.0, 0.0, 0.0, s_z, 0.0,
                                              0.0, 0.0, 0.0, 1.0],
                 }
