@@ -15,8 +15,9 @@
    worker and once on 2: the lots' wall time, the speed-up and each lot's refined / prior cost
    ratio from summary.csv, and whether both runs wrote the same summary (``wall_s`` aside).
 
-Each run writes into a fresh temporary folder. The load average is reported before and after
-(the machine is shared: its other users' load slows every figure).
+Each run writes into a fresh temporary folder. The load average and the time of a fixed Python
+loop, alone and on two processes at once, are reported before and after (the machine is shared:
+its other users' load, and the host's other tenants, slow every figure).
 """
 
 from __future__ import annotations
@@ -42,6 +43,25 @@ from greenscapes.site.read import read_features
 
 HELSINKI = Path(__file__).resolve().parents[2] / "shared" / "data" / "osm" / "helsinki_center.osm.pbf"
 LOTS = "leisure=park,leisure=garden,landuse=grass"
+
+
+def _spin(_: int) -> float:
+    """Seconds [s] of a fixed pure-Python loop (10⁷ additions)."""
+    t0 = time.perf_counter()
+    total = 0
+    for i in range(10_000_000):
+        total += i
+    return round(time.perf_counter() - t0, 3)
+
+
+def _machine() -> dict:
+    """The fixed loop alone and on two processes at once: what the shared host gives now (the load
+    average does not see other tenants of the host)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(2) as pool:
+        both = list(pool.map(_spin, (0, 1)))
+    return {"loop_1_process_s": _spin(0), "loop_2_processes_s": both}
 
 
 def _load() -> list[float]:
@@ -144,11 +164,12 @@ def main() -> None:
     parser.add_argument("--generations", type=int, default=20)
     parser.add_argument("--skip-refine", action="store_true")
     args = parser.parse_args()
-    out: dict = {"machine_cpus": os.cpu_count(), "load_before": _load()}
+    out: dict = {"machine_cpus": os.cpu_count(), "load_before": _load(), "machine_before": _machine()}
     out["placement"] = placement(args.prompt)
     if not args.skip_refine:
         out["refinement"] = refinement(args.refine_prompt, args.refine_lots, args.generations)
     out["load_after"] = _load()
+    out["machine_after"] = _machine()
     print(json.dumps(out, indent=2, ensure_ascii=False))
 
 
