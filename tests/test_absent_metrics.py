@@ -111,3 +111,36 @@ def test_a_geojson_site_without_feature_ids_is_found_again(tmp_path: Path) -> No
     record = json.loads((out / "layout.geojson").read_text())["greenscapes_site"]
     assert record["lot_id"].startswith("feature/") and record["lot"] is None
     assert main(["evaluate", str(out / "layout.geojson"), "--out", str(tmp_path / "e"), "-q"]) == 0
+
+
+def test_design_on_a_lot_without_paths_names_the_term_it_cannot_pursue(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The targets preset weighs path shade: on a lot without paths every layout's cost would be
+    infinite, so design stops with one line naming the term, exit 2, nothing written."""
+    lot = [(25.0, 60.0), (25.002, 60.0), (25.002, 60.001), (25.0, 60.001)]
+    site = _site(tmp_path / "site.geojson", lot, 59.9998)
+    out = tmp_path / "d"
+    code = main(["design", str(site), "--lot", "way/1", "--prompt", "a dense woodland", "--generations", "1",
+                 "--executor", "serial", "-q", "--out", str(out)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and not out.exists()
+    assert "path_shade (path_shade)" in err and "cannot be computed on this lot" in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_design_leaves_an_unweighted_absent_term_null(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """most-biomass reports path shade with weight 0: the lot without paths is designed, and the
+    term is null in metrics.json (strict JSON)."""
+    lot = [(25.0, 60.0), (25.002, 60.0), (25.002, 60.001), (25.0, 60.001)]
+    site = _site(tmp_path / "site.geojson", lot, 59.9998)
+    out = tmp_path / "d"
+    args = ["design", str(site), "--lot", "way/1", "--prompt", "a dense woodland", "--generations", "1",
+            "--preset", "most-biomass", "--executor", "serial", "-q", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    record = _strict((out / "metrics.json").read_text())
+    for stage in ("prior", "refined"):
+        assert record[stage]["terms"]["path_shade"] is None and record[stage]["metrics"]["path_shade"] is None
+        assert math.isfinite(record[stage]["terms"]["biomass"])

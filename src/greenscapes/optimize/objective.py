@@ -99,6 +99,15 @@ class Objective:
             out[t.name] = t.value(float(v)) if v is not None and math.isfinite(v) else math.nan
         return out
 
+    def absent_terms(self, metrics: Mapping[str, float | None]) -> list[str]:
+        """``term (metric)`` of each weighted term whose metric is missing or not finite."""
+        values = self.term_values(metrics)
+        return [
+            f"{t.name} ({t.metric})"
+            for t in self.terms
+            if t.weight != 0.0 and not math.isfinite(values[t.name])
+        ]
+
     def cost(self, metrics: Mapping[str, float | None], regularizer: float = 0.0) -> float:
         """E = Σ w_i·term_i + w_reg·reg; ``inf`` when a weighted term cannot be computed."""
         values = self.term_values(metrics)

@@ -22,6 +22,7 @@ import csv
 import hashlib
 import io
 import json
+import math
 import os
 import pickle
 import shutil
@@ -174,6 +175,12 @@ def run_design(
     encoding = Encoding.of(prior, field_)
     objective = request.objective
     prior_metrics = dict(prior_result.values)
+    absent = objective.absent_terms(prior_metrics)
+    if absent:  # e.g. path shade on a lot without paths: the cost would be infinite for every layout
+        raise InputError(f"{loaded.site.source}: lot {loaded.site.lot_id}: the objective {objective.name!r} "
+                         f"weighs {', '.join(absent)}, which cannot be computed on this lot (path shade "
+                         "needs paths, the view terms viewpoints); choose another --preset or an "
+                         "--objective without it")  # fmt: skip
     search = (_load_checkpoint(checkpoint, key, resume) if resume is not None
               else start(encoding, objective, prior_metrics, request.refine))  # fmt: skip
     job = EvaluationJob.of(prior, path, loaded.lot_spec.describe() if lot else None, config, eval_config,
@@ -254,5 +261,7 @@ def _write_trajectory(path: Path, search: Any, encoding: Any, refined: Any) -> N
 def _summary(
     objective: Objective, metrics: Mapping[str, float | None], cost: float, n: int
 ) -> dict[str, Any]:
-    """Every metric, every term and the cost (regulariser included) of one scene."""
-    return {"metrics": metrics, "terms": objective.term_values(metrics), "cost": cost, "instances": n}
+    """Every metric, every term (None where its metric is absent) and the cost (regulariser
+    included) of one scene."""
+    terms = {k: v if math.isfinite(v) else None for k, v in objective.term_values(metrics).items()}
+    return {"metrics": metrics, "terms": terms, "cost": cost, "instances": n}
