@@ -211,6 +211,11 @@ def _dask_values(candidate: tuple[np.ndarray, np.ndarray], job: EvaluationJob) -
 #:   them; without it every task is assigned at once and work stealing evens the load. The workers'
 #:   statistical profiler samples every thread's stack each 10 ms, under the GIL. The lots' wall
 #:   3.40 s with both, 2.95 s without the profiler, 1.91 s without either.
+#: - The event loops' periodic work (the loop-latency tick every 20 ms, the system monitor every
+#:   0.5 s, the nanny's memory monitor every 0.1 s) runs on the same two cores as the lots: one
+#:   worker's process spent 3.3–3.4 s of CPU on the 33 lots with the defaults, 2.5–3.1 s with a
+#:   1 s tick, a 5 s system monitor and a 1 s memory monitor (2.9–3.4 s in a plain process,
+#:   measured beside a test run).
 #: - Workers started by the forkserver end with ``os._exit`` once closed, where spawned ones
 #:   finalise an interpreter holding the whole pipeline (about 1,500 modules): the cluster's close
 #:   took 0.57 s, with the forkserver 0.06 s. Where the platform has no forkserver, distributed's
@@ -223,6 +228,9 @@ LOCAL_CLUSTER_CONFIG: dict[str, Any] = {
     },
     "distributed.scheduler.worker-saturation": float("inf"),
     "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
 }
 if "forkserver" in multiprocessing.get_all_start_methods():
     LOCAL_CLUSTER_CONFIG["distributed.worker.multiprocessing-method"] = "forkserver"
