@@ -6,11 +6,10 @@
 1. Placement only (``--no-refine``), every park, garden and grass area of at least 500 m² of
    ``helsinki_center.osm.pbf`` on a 2-worker LocalCluster: the plants placed (designed plants,
    the standing trees not counted), whether all pass the repair's validator, the rate in plants per
-   minute of batch wall time (the read of the file, the lots, the cluster's shutdown and the merged
-   outputs; the cluster
-   start and the workers' warm-up reported apart), the per-lot time per stage (summed over the
-   lots), the merge's time and the sizes of the district's scene.glb, CDSM (pixels and bytes) and
-   CityJSON.
+   minute of batch wall time (the read of the file, the lots, the merged outputs and the cluster's
+   shutdown; the cluster start and the workers' warm-up reported apart), the per-lot time per stage
+   (summed over the lots), the merge's time and the sizes of the district's scene.glb, CDSM
+   (pixels and bytes) and CityJSON.
 2. With refinement (G generations) on the ``--refine-lots`` largest of those lots, once on 1
    worker and once on 2: the lots' wall time, the speed-up and each lot's refined / prior cost
    ratio from summary.csv, and whether both runs wrote the same summary (``wall_s`` aside).

@@ -204,8 +204,7 @@ def test_city_scene_instances_one_light_mesh_per_species(clean: tuple[Path, dict
 
 def test_district_rasters_and_cityjson_hold_every_plant_of_the_inventory(clean: tuple[Path, dict]) -> None:
     """The CDSM/TDSM on 1 m pixels in the district frame's UTM zone cover every designed lot; at each
-    plant's
-    centre pixel the CDSM is at least its top minus the drop h·(1 − √(1 − (δ/min(a, b))²)) of the
+    plant's centre pixel the CDSM is at least its top minus the drop h·(1 − √(1 − (δ/min(a, b))²)) of the
     crown over δ = r/√2 (half a pixel diagonal: the farthest a pixel centre lies from the plant's),
     for crowns wider than δ (another crown can only raise it), and nowhere above the tallest top.
     The CityJSON reads in cjio with one SolitaryVegetationObject per plant and one LandUse per lot."""

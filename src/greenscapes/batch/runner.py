@@ -380,6 +380,5 @@ def _submit_district_exports(
     if not len(inventory):
         return None, renames
     exports.mkdir(parents=True, exist_ok=True)
-    cdsm, tdsm, cityjson = (staging_path for staging_path, _ in renames)
-    future = client.submit(write_district_exports, inventory, lots, frame, (cdsm, tdsm, cityjson), pure=False)
-    return future, renames
+    staging = tuple(staging_path for staging_path, _ in renames)
+    return client.submit(write_district_exports, inventory, lots, frame, staging, pure=False), renames

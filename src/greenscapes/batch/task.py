@@ -303,12 +303,12 @@ def warm_up(request: BatchRequest, config: SiteConfig) -> None:
 
     from greenscapes.batch import city_map  # noqa: F401
     from greenscapes.export import canopy_rasters, cityjson  # noqa: F401
-    from greenscapes.report.plots import pyplot
-
-    pyplot()
     from greenscapes.pipeline.site import DEMO_LOT, DEMO_SITE
+    from greenscapes.report.plots import pyplot
     from greenscapes.site.lot import LotSpec
     from greenscapes.site.read import read_site_features
+
+    pyplot()
 
     features = read_site_features(DEMO_SITE, LotSpec.parse(DEMO_LOT), config.margin_m)
     placement = dataclasses.replace(request, refine=False)

@@ -88,7 +88,8 @@ MAX_BUILDING_FRACTION = 0.25
 #: twice as far from the chosen points as every passing candidate (the first point: less than half as
 #: far from the planting centroid), so the preference costs the spread at most a factor of two.
 FAILING_WEIGHT = 0.5
-#: Most rounds of the k-medoids step (rule 6); on the five shared lots it settles in 2–6.
+#: Most rounds of the k-medoids step (rule 6); on the five shared lots it stops after 3–7 (the last
+#: moves no point).
 MEDOID_ROUNDS = 20
 _DECIMALS = 7  # GeoJSON coordinates, ≈ 1 cm
 

@@ -57,7 +57,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
-from rasterio.features import rasterize
 
 from greenscapes.errors import ConfigError
 from greenscapes.geo import Grid
@@ -69,7 +68,7 @@ from greenscapes.sim.shadow_propagation import (
     propagate,
     voxelize_crowns,
 )
-from greenscapes.site.raster import Masks, polygon_mappings
+from greenscapes.site.raster import Masks, burn
 from greenscapes.site.site import Site
 
 if TYPE_CHECKING:
@@ -205,11 +204,7 @@ def building_shadow_raster(site: Site, grid: Grid, sun_vector: np.ndarray) -> np
                 shapes += list(quads[shapely.area(quads) > 1e-9])
     if not shapes:
         return np.zeros(grid.shape, dtype=bool)
-    burnt = rasterize(
-        ((g, 1) for g in polygon_mappings(shapes)), out_shape=grid.shape, transform=grid.pixel_to_world,
-        fill=0, dtype="uint8",
-    )  # fmt: skip
-    return burnt.astype(bool)
+    return burn(shapes, 1, grid) > 0
 
 
 def shade_under_crown(

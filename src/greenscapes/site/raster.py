@@ -138,7 +138,16 @@ def site_grid(site: Site, config: SiteConfig) -> Grid:
     return grid
 
 
-def polygon_mappings(geoms: Sequence[BaseGeometry]) -> list[Any]:
+def burn(geoms: Sequence[BaseGeometry], values: Sequence[int] | int, grid: Grid, fill: int = 0) -> np.ndarray:
+    """(rows, cols) uint8 raster of ``geoms`` on ``grid``: a pixel whose centre lies in geometry i
+    takes ``values[i]`` (one value for all when an int; a later geometry wins), else ``fill``
+    (rasterio's rasterize, fed :func:`_polygon_mappings`)."""
+    values = [values] * len(geoms) if isinstance(values, int) else list(values)
+    shapes = zip(_polygon_mappings(geoms), values, strict=True)
+    return rasterize(shapes, out_shape=grid.shape, transform=grid.pixel_to_world, fill=fill, dtype="uint8")
+
+
+def _polygon_mappings(geoms: Sequence[BaseGeometry]) -> list[Any]:
     """The geometries as rasterio takes them: each non-empty (multi)polygon as a GeoJSON-like
     ``MultiPolygon`` mapping built from its coordinate arrays in bulk, any other geometry as it is.
 
@@ -179,17 +188,14 @@ def rasterize_site(
         lies within a crown are neither editable nor plantable.
     """
     grid = site_grid(site, config)
-    to_world = grid.pixel_to_world
-    lot_shape = polygon_mappings([site.lot])[0]
-    lot = rasterize([(lot_shape, 1)], out_shape=grid.shape, transform=to_world, fill=0, dtype="uint8") > 0
+    lot = burn([site.lot], 1, grid) > 0
     classes = np.where(lot, CLASS_ID["grass"], CLASS_ID["context"]).astype(np.uint8)
     shapes = sorted(
         ((r.footprint, CLASS_ID[r.cls]) for r in site.regions if r.cls in CLASS_ID),
         key=lambda s: s[1],
     )
     if shapes:
-        mapped = zip(polygon_mappings([g for g, _ in shapes]), (v for _, v in shapes), strict=True)
-        burnt = rasterize(mapped, out_shape=grid.shape, transform=to_world, fill=255, dtype="uint8")
+        burnt = burn([g for g, _ in shapes], [v for _, v in shapes], grid, fill=255)
         classes = np.where(burnt != 255, burnt, classes)
     classes[~lot & (classes == CLASS_ID["grass"])] = CLASS_ID["context"]
     crowns = _crown_discs(grid, standing)
@@ -214,9 +220,7 @@ def _crown_discs(grid: Grid, standing: tuple[np.ndarray, np.ndarray] | None) -> 
     if standing is None or not len(standing[0]):
         return crowns
     discs = shapely.buffer(shapely.points(np.asarray(standing[0], dtype=float)), np.asarray(standing[1]))
-    burnt = rasterize([(d, 1) for d in polygon_mappings(discs)], out_shape=grid.shape,
-                      transform=grid.pixel_to_world, fill=0, dtype="uint8")  # fmt: skip
-    return burnt.astype(bool)
+    return burn(list(discs), 1, grid) > 0
 
 
 def _clear_of_setbacks(classes: np.ndarray, lot: np.ndarray, res_m: float, config: SiteConfig) -> np.ndarray:
