@@ -26,6 +26,7 @@ from greenscapes.export.canopy_rasters import (
     DISTRICT_RESOLUTION_M,
     TDSM_DESCRIPTION,
     TDSM_FILE,
+    crown_height_rasters,
     inventory_crowns,
     write_district_rasters,
 )
@@ -142,6 +143,33 @@ def test_an_inventory_plant_rasterises_to_its_hand_computed_heights(tmp_path: Pa
         assert at(cdsm, 3, 0) == at(cdsm, 0, -2) == at(tdsm, 3, 0) == 0.0  # on the crown's rim: q = 0
     # pixel centres with (dx/3)² + (dy/2)² < 1: 5 in the row of the centre, 5 in each row beside it
     assert (cdsm > 0).sum() == (tdsm > 0).sum() == 15
+
+
+def test_crown_rasters_equal_a_brute_force_over_every_pixel_and_crown() -> None:
+    """The compiled per-crown box loop against the definition evaluated for every (pixel, crown)
+    pair at once: overlapping crowns, crowns over the grid's edges and narrower than a pixel; the
+    highest crown top gives both heights."""
+    from greenscapes.geo import Grid
+
+    rng = np.random.default_rng(3)
+    n = 60
+    centres = np.column_stack([rng.uniform(-5, 45, n), rng.uniform(-5, 35, n), rng.uniform(2, 12, n)])
+    axes = np.column_stack([rng.uniform(0.2, 7, n), rng.uniform(0.2, 7, n), rng.uniform(0.5, 4, n)])
+    grid = Grid.covering((0.0, 0.0, 40.0, 30.0), 0.7)
+    cdsm, tdsm = crown_height_rasters(centres, axes, grid)
+    rows, cols = np.meshgrid(np.arange(grid.shape[0]), np.arange(grid.shape[1]), indexing="ij")
+    xy = grid.pixel_to_world_xy(np.column_stack([cols.ravel() + 0.5, rows.ravel() + 0.5]))
+    du = (xy[:, None, :] - centres[None, :, :2]) / axes[None, :, :2]  # (pixels, crowns, 2)
+    q = 1 - du[..., 0] ** 2 - du[..., 1] ** 2
+    top = np.where(q > 0, centres[:, 2] + axes[:, 2] * np.sqrt(np.maximum(q, 0)), 0.0)
+    best = np.argmax(top, axis=1)  # the first of the highest
+    expected_cdsm = top.max(axis=1)
+    expected_tdsm = np.where(expected_cdsm > 0, (centres[:, 2] - axes[:, 2])[best], 0.0)
+    assert (expected_cdsm > 0).mean() > 0.3
+    np.testing.assert_allclose(cdsm.ravel(), expected_cdsm.astype(np.float32), rtol=0, atol=1e-5)
+    np.testing.assert_allclose(tdsm.ravel(), expected_tdsm.astype(np.float32), rtol=0, atol=1e-5)
+    overlap = (top > 0).sum(axis=1) > 1
+    assert overlap.sum() > 50
 
 
 def test_inventory_crowns_are_the_scene_crowns(scene: Scene) -> None:

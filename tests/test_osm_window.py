@@ -70,6 +70,26 @@ def test_window_read_equals_the_full_read_in_the_site_box(
         assert count <= full.warnings[reason]
 
 
+def test_a_read_pickles_to_the_same_features_and_warnings(full_reads: dict[Path, ReadResult]) -> None:
+    """A batch sends each lot's window of features to a worker as one WKB array: the copy has the
+    same refs, kinds, tags and warnings, the same geometry types and the same doubles (WKB bytes);
+    an empty read pickles too."""
+    import pickle
+
+    types = set()
+    for read in full_reads.values():
+        copy = pickle.loads(pickle.dumps(read))
+        assert copy.path == read.path and copy.warnings == read.warnings
+        assert len(copy.features) == len(read.features) > 100
+        types |= {f.geometry.geom_type for f in copy.features}
+        for got, expected in zip(copy.features, read.features, strict=True):
+            assert (got.ref, got.kind, got.tags) == (expected.ref, expected.kind, expected.tags)
+            assert got.geometry.wkb == expected.geometry.wkb
+    assert {"Point", "LineString", "MultiPolygon"} <= types
+    empty = ReadResult(Path("x.osm"), ())
+    assert pickle.loads(pickle.dumps(empty)) == empty
+
+
 @pytest.mark.parametrize(
     "lot", ["way/1", "relation/1", "node/25291537", "name=Nowhere Park", "leisure=nothing"]
 )

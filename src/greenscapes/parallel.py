@@ -206,11 +206,17 @@ def _dask_values(candidate: tuple[np.ndarray, np.ndarray], job: EvaluationJob) -
 #:   thresholds, so every raster of a lot is mmapped afresh and faulted in page by page: the lots
 #:   took twice their time in a plain process (4.5–4.9 s against 2.2–2.3 s, summed); the worker
 #:   keeps the nanny's one-thread settings for the BLAS and OpenMP, without it.
-#: - The lots (and a generation's candidates) are independent root tasks: with the scheduler's
-#:   queuing (worker-saturation 1.1) a worker waits a round trip to the scheduler between two of
-#:   them; without it every task is assigned at once and work stealing evens the load. The workers'
-#:   statistical profiler samples every thread's stack each 10 ms, under the GIL. The lots' wall
-#:   3.40 s with both, 2.95 s without the profiler, 1.91 s without either.
+#: - The lots (and a generation's candidates) are independent root tasks. With the scheduler's
+#:   default queuing (worker-saturation 1.1: one task per single-threaded worker) a worker waits a
+#:   round trip to the scheduler between two of them (0.2-0.3 s per worker over the 34 lots).
+#:   Without queuing (inf) every task is assigned at once, by count, and work stealing, which
+#:   sees one mean duration for them all, does not even out lots of 0.02-0.7 s: one worker
+#:   finished 0.5 s before the other. With 2.0 a worker holds one task running and the next one
+#:   ready, taken in priority order (the batch's: largest lot first): the lots' wall 1.44-1.69 s
+#:   with inf, 1.40-1.63 s with 2.0, the two workers' compute within 0.15 s of each other. The
+#:   workers' statistical profiler samples every thread's stack each 10 ms, under the GIL: the
+#:   lots' wall 3.40 s with it, 2.95 s without (both with queuing, before the lots' windows
+#:   pickled as one WKB array).
 #: - The event loops' periodic work (the loop-latency tick every 20 ms, the system monitor every
 #:   0.5 s, the nanny's memory monitor every 0.1 s) runs on the same two cores as the lots: one
 #:   worker's process spent 3.3–3.4 s of CPU on the 33 lots with the defaults, 2.5–3.1 s with a
@@ -226,7 +232,7 @@ LOCAL_CLUSTER_CONFIG: dict[str, Any] = {
         "MKL_NUM_THREADS": 1,
         "OPENBLAS_NUM_THREADS": 1,
     },
-    "distributed.scheduler.worker-saturation": float("inf"),
+    "distributed.scheduler.worker-saturation": 2.0,
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
     "distributed.admin.system-monitor.interval": "5s",

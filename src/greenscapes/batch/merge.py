@@ -149,9 +149,11 @@ def write_district_exports(
     """
     from greenscapes.export.canopy_rasters import write_district_rasters
     from greenscapes.export.cityjson import write_district_cityjson
+    from greenscapes.gc_pause import paused_gc
     from greenscapes.plants.species import load_library
 
     x0, y0, x1, y1 = shapely.total_bounds(frame.to_local(np.array([g for _, _, g in lots], dtype=object)))
     ox, oy = frame.origin_xy_m
     write_district_rasters(inventory, (x0 + ox, y0 + oy, x1 + ox, y1 + oy), frame.crs, (paths[0], paths[1]))
-    write_district_cityjson(inventory, lots, frame, load_library(), paths[2])
+    with paused_gc():
+        write_district_cityjson(inventory, lots, frame, load_library(), paths[2])

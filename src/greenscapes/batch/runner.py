@@ -16,6 +16,8 @@
    (:func:`~greenscapes.batch.keys.finished_record`) is not designed again. A worker that dies
    takes its task with it; the scheduler runs it again on another worker (tasks are idempotent).
    A task that kills its worker every time is failed after distributed's ``allowed-failures``.
+   The tasks run largest lot first (a task's priority is its lot's rank by area), so the longest
+   lots do not start last and leave one worker finishing alone.
 5. The merged outputs (:mod:`~greenscapes.batch.merge`, :mod:`~greenscapes.batch.city_scene`,
    :mod:`~greenscapes.batch.city_map`, and the district exports of
    :mod:`~greenscapes.export.canopy_rasters` and :mod:`~greenscapes.export.cityjson`) are rebuilt
@@ -55,6 +57,7 @@ from greenscapes.batch.task import DONE, FAILED, SKIPPED, BatchRequest, LotTask,
 from greenscapes.config import SiteConfig
 from greenscapes.errors import ConfigError, InputError
 from greenscapes.export.outdir import check_output_dir, write_json
+from greenscapes.gc_pause import paused_gc
 from greenscapes.progress import QUIET, Progress
 
 if TYPE_CHECKING:
@@ -196,7 +199,7 @@ def run_batch(
     sha = sha256_file(path)
     configuration = {"request": request.to_json(), "site": repr(config)}
     lots_dir = out_dir / LOTS_DIR
-    tasks, records = [], {}
+    tasks, records, areas = [], {}, {}
     for choice in choices:
         if choice.skipped:
             continue
@@ -209,6 +212,7 @@ def run_batch(
         window = index.window(choice.feature.geometry, config.margin_m)
         seed = lot_seed(choice.lot_id, request.seed)
         tasks.append(LotTask(choice.lot_id, choice.name, window, request, config, seed, folder, key))
+        areas[choice.lot_id] = choice.area_m2
     t0 = time.perf_counter()
     timings["prepare"] = t0 - t_prepare
     with _client(cluster or ClusterSpec(), progress) as client:
@@ -219,12 +223,12 @@ def run_batch(
         out_dir.mkdir(parents=True, exist_ok=True)
         write_json(out_dir / "manifest.json", record)  # first: the folder is a batch's from now on
         t_lots = time.perf_counter()
-        records |= _run_tasks(client, tasks, len(records), progress)
+        records |= _run_tasks(client, tasks, areas, len(records), progress)
         t_merge = time.perf_counter()
         timings["lots"] = t_merge - t_lots
         _remove_stale_staging(lots_dir)
         rows = _rows(choices, records)
-        with progress.step("district outputs merged"):
+        with progress.step("district outputs merged"), paused_gc():
             plants = _merge(client, out_dir, choices, rows, records, request, map_metric,
                             {"file": str(path.resolve()), "sha256": sha})  # fmt: skip
         t_stop = time.perf_counter()
@@ -242,16 +246,19 @@ def run_batch(
 
 
 def _run_tasks(
-    client: Any, tasks: list[LotTask], resumed: int, progress: Progress
+    client: Any, tasks: list[LotTask], areas_m2: dict[str, float], resumed: int, progress: Progress
 ) -> dict[str, dict[str, Any]]:
-    """Run the lots' tasks; returns lot id → record. A task lost with its workers more often than
-    distributed allows is failed with the scheduler's reason (and not recorded: a rerun tries it)."""
+    """Run the lots' tasks, the largest lot (``areas_m2``) first; returns lot id → record. A task
+    lost with its workers more often than distributed allows is failed with the scheduler's reason
+    (and not recorded: a rerun tries it)."""
     from distributed import as_completed
 
     total = resumed + len(tasks)
     token = uuid.uuid4().hex[:8]
+    largest_first = sorted(tasks, key=lambda task: -areas_m2[task.lot_id])
     futures = {client.submit(run_lot, task, key=f"greenscapes-{lot_folder_name(task.lot_id)}-{token}",
-                             pure=False): task for task in tasks}  # fmt: skip
+                             priority=len(tasks) - rank, pure=False): task
+               for rank, task in enumerate(largest_first)}  # fmt: skip
     records: dict[str, dict[str, Any]] = {}
     failed = 0
     with progress.bar("lots", total, resumed) as update:

@@ -293,24 +293,34 @@ def _style_name(task: LotTask) -> str:
 
 def warm_up(request: BatchRequest, config: SiteConfig) -> None:
     """Place the embedded demo site with the batch's request (placement only) and configuration
-    into a temporary folder, deleted after: a worker then has imported the pipeline and the
-    writers, read the species library, run the style's code paths and loaded its compiled kernels
-    (numba's cache) before its first lot, so that a lot's wall time is its own; and imported the
-    city map's matplotlib and the district exports' writers (rasterio, trimesh), which the merge
-    runs on workers."""
+    into a temporary folder, deleted after, then draw its city map and write its district exports
+    there: a worker then has imported the pipeline and the writers, read the species library, run
+    the style's code paths, loaded its compiled kernels (numba's cache) and matplotlib's fonts
+    before its first lot, so that a lot's wall time is its own, and so has the merge's work that
+    runs on workers (:func:`~greenscapes.batch.city_map.city_map_picture`,
+    :func:`~greenscapes.batch.merge.write_district_exports`)."""
     import dataclasses
     import tempfile
 
-    from greenscapes.batch import city_map  # noqa: F401
-    from greenscapes.export import canopy_rasters, cityjson  # noqa: F401
+    from greenscapes.batch.city_map import DEFAULT_MAP_METRIC, city_map_picture
+    from greenscapes.batch.lots import district_frame
+    from greenscapes.batch.merge import district_inventory, write_district_exports
     from greenscapes.pipeline.site import DEMO_LOT, DEMO_SITE
-    from greenscapes.report.plots import pyplot
     from greenscapes.site.lot import LotSpec
     from greenscapes.site.read import read_site_features
 
-    pyplot()
-
     features = read_site_features(DEMO_SITE, LotSpec.parse(DEMO_LOT), config.margin_m)
+    lot = next(f.geometry for f in features.features if f.ref == DEMO_LOT)
+    frame = district_frame([lot])
     placement = dataclasses.replace(request, refine=False)
     with tempfile.TemporaryDirectory() as tmp:
-        run_lot(LotTask(DEMO_LOT, None, features, placement, config, 0, Path(tmp) / "lot", ""))
+        folder = Path(tmp)
+        record = run_lot(LotTask(DEMO_LOT, None, features, placement, config, 0, folder / "lot", ""))
+        if record["row"]["status"] != DONE:
+            return
+        rows = [(record["row"], lot)]
+        city_map_picture(rows, record["layout"], frame, DEFAULT_MAP_METRIC, folder / "map.png")
+        inventory = district_inventory([(DEMO_LOT, record["inventory"])], frame)
+        if len(inventory):
+            paths = (folder / "cdsm.tif", folder / "tdsm.tif", folder / "city.json")
+            write_district_exports(inventory, [(DEMO_LOT, None, lot)], frame, paths)

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import rasterio
 from affine import Affine
+from numba import njit
 
 from greenscapes.export.rasters import utm_geotransform
 from greenscapes.geo import Grid
@@ -70,20 +71,41 @@ def crown_height_rasters(
         np.concatenate([centres_m[:, :2] - axes_m[:, :2], centres_m[:, :2] + axes_m[:, :2]])
     ).reshape(2, -1, 2)
     lo_uv, hi_uv = np.minimum(corners[0], corners[1]), np.maximum(corners[0], corners[1])
-    for (x0, y0, cz), (a, b, h), lo, hi in zip(centres_m, axes_m, lo_uv, hi_uv, strict=True):
-        c0, r0 = max(int(np.floor(lo[0])), 0), max(int(np.floor(lo[1])), 0)
-        c1, r1 = min(int(np.ceil(hi[0])), cols), min(int(np.ceil(hi[1])), rows)
-        if c0 >= c1 or r0 >= r1:
-            continue
-        x = to_world.c + to_world.a * (np.arange(c0, c1) + 0.5)
-        y = to_world.f + to_world.e * (np.arange(r0, r1) + 0.5)
-        q = 1.0 - ((x[None, :] - x0) / a) ** 2 - ((y[:, None] - y0) / b) ** 2
-        top = np.where(q > 0.0, cz + h * np.sqrt(np.maximum(q, 0.0)), 0.0)
-        window = (slice(r0, r1), slice(c0, c1))
-        higher = top > cdsm[window]
-        cdsm[window] = np.where(higher, top, cdsm[window])
-        tdsm[window] = np.where(higher, cz - h, tdsm[window])
+    lo_px = np.maximum(np.floor(lo_uv), 0).astype(np.int64)  # (n, 2) first col, row
+    hi_px = np.minimum(np.ceil(hi_uv), [cols, rows]).astype(np.int64)  # (n, 2) past-the-end col, row
+    pixel = np.array([to_world.c, to_world.a, to_world.f, to_world.e], dtype=np.float64)
+    _splat_crowns(cdsm, tdsm, np.asarray(centres_m, np.float64), np.asarray(axes_m, np.float64),
+                  lo_px, hi_px, pixel)  # fmt: skip
     return cdsm.astype(np.float32), tdsm.astype(np.float32)
+
+
+@njit(cache=True, fastmath=False)
+def _splat_crowns(
+    cdsm: np.ndarray,
+    tdsm: np.ndarray,
+    centres: np.ndarray,
+    axes: np.ndarray,
+    lo_px: np.ndarray,
+    hi_px: np.ndarray,
+    pixel: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """Crown by crown, in order, over the pixels of its box [lo_px, hi_px): where
+    q = 1 − ((x − x_i)/a_i)² − ((y − y_i)/b_i)² > 0 at the pixel centre (x, y) = (p₀ + p₁·(col + ½),
+    p₂ + p₃·(row + ½)) and cz_i + h_i·√q exceeds the CDSM, the CDSM takes it and the TDSM
+    cz_i − h_i (a later crown replaces an earlier one only where it is strictly higher)."""
+    for i in range(centres.shape[0]):
+        x0, y0, cz = centres[i, 0], centres[i, 1], centres[i, 2]
+        a, b, h = axes[i, 0], axes[i, 1], axes[i, 2]
+        for r in range(lo_px[i, 1], hi_px[i, 1]):
+            dy = ((pixel[2] + pixel[3] * (r + 0.5)) - y0) / b
+            for c in range(lo_px[i, 0], hi_px[i, 0]):
+                dx = ((pixel[0] + pixel[1] * (c + 0.5)) - x0) / a
+                q = 1.0 - dx * dx - dy * dy
+                if q > 0.0:
+                    top = cz + h * np.sqrt(q)
+                    if top > cdsm[r, c]:
+                        cdsm[r, c] = top
+                        tdsm[r, c] = cz - h
 
 
 def canopy_heights(scene: Scene, grid: Grid) -> tuple[np.ndarray, np.ndarray]:

@@ -38,8 +38,9 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -66,19 +67,29 @@ TRUNK_SECTIONS = 6
 
 def species_template(species: Species) -> trimesh.Trimesh:
     """The low-poly crown + trunk mesh of a species at its mean size (module docstring), local
-    metres with the plant's foot at the origin, z up."""
+    metres with the plant's foot at the origin, z up: the unit icosphere scaled by (a_j, b_j, h_j)
+    and raised to cz_j, then the unit trunk prism scaled by (d_j/2, d_j/2, c_j·ρ_j) on the ground."""
     a, b, c = species.z_mean[:3]
     cz, half = crown_ellipsoid(c, species.crown_base_ratio)
-    crown = trimesh.creation.icosphere(subdivisions=CROWN_SUBDIVISIONS)
-    crown.apply_scale((a, b, float(half)))
-    crown.apply_translation((0.0, 0.0, float(cz)))
+    sphere, prism = _unit_parts()
+    crown = sphere.vertices * (a, b, float(half)) + (0.0, 0.0, float(cz))
     base = float(cz - half)
     if species.trunk_diameter_m <= 0 or base <= 0:
-        return crown
+        return trimesh.Trimesh(crown, sphere.faces, process=False)
     radius = species.trunk_diameter_m / 2.0
-    trunk = trimesh.creation.cylinder(radius=radius, height=base, sections=TRUNK_SECTIONS)
-    trunk.apply_translation((0.0, 0.0, base / 2.0))
-    return cast(trimesh.Trimesh, trimesh.util.concatenate([crown, trunk]))  # one mesh of both
+    trunk = prism.vertices * (radius, radius, base) + (0.0, 0.0, base / 2.0)
+    faces = np.concatenate([sphere.faces, prism.faces + len(crown)])  # one mesh of both
+    return trimesh.Trimesh(np.concatenate([crown, trunk]), faces, process=False)
+
+
+@cache
+def _unit_parts() -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
+    """The unit icosphere of :data:`CROWN_SUBDIVISIONS` and the prism of :data:`TRUNK_SECTIONS`
+    sides, radius 1 and height 1 centred on the origin (built once: trimesh's subdivision took
+    0.1 s for a district's 38 species)."""
+    sphere = trimesh.creation.icosphere(subdivisions=CROWN_SUBDIVISIONS)
+    prism = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=TRUNK_SECTIONS)
+    return sphere, prism
 
 
 class _Vertices:
@@ -189,8 +200,9 @@ def _templates(library: SpeciesLibrary, species: np.ndarray) -> tuple[dict[int, 
     templates = []
     for j in used:
         mesh = species_template(library.species[j])
-        faces = (mesh.faces + len(template_vertices)).tolist()
-        template_vertices.extend(np.round(mesh.vertices, 4).tolist())
+        # plain arrays: tolist on trimesh's TrackedArray builds an array per element (0.15 s)
+        faces = (np.asarray(mesh.faces) + len(template_vertices)).tolist()
+        template_vertices.extend(np.round(np.asarray(mesh.vertices), 4).tolist())
         templates.append({"type": "MultiSurface", "lod": "2", "boundaries": [[f] for f in faces]})
     geometry_templates = {"templates": templates, "vertices-templates": template_vertices}
     return {j: t for t, j in enumerate(used)}, geometry_templates
@@ -205,26 +217,24 @@ def _plant_objects(
     objects: dict[str, Any] = {}
     table = plants.table
     feet = vertices.add(np.column_stack([table["x_m"], table["y_m"], np.zeros(len(table))]))
-    for k, row in enumerate(table.to_dict("records")):
-        s_xy, s_z = (float(v) for v in plants.scale[k])
-        species = library.species[int(plants.species[k])]
-        attributes: dict[str, Any] = {
-            "species": row["species"],
-            "height": round(float(plants.height_m[k]), 3),
-            "crownDiameter": round(float(plants.crown_diameter_m[k]), 3),
-            "class": row["class"],
-            "source": row["source"],
-        }
-        if species.trunk_diameter_m > 0:
-            attributes["trunkDiameter"] = round(species.trunk_diameter_m * s_xy, 3)
-        objects[f"plant-{row['tree_id']}"] = {
+    trunk_m = np.array([s.trunk_diameter_m for s in library.species])[plants.species]
+    columns = zip(table["tree_id"].tolist(), table["species"].tolist(), table["class"].tolist(),
+                  table["source"].tolist(), plants.species.tolist(), plants.scale.tolist(),
+                  plants.height_m.tolist(), plants.crown_diameter_m.tolist(), trunk_m.tolist(), feet,
+                  strict=True)  # fmt: skip
+    for tree_id, name, cls, source, species, (s_xy, s_z), height, crown, trunk, foot in columns:
+        attributes: dict[str, Any] = {"species": name, "height": round(height, 3), "crownDiameter":
+                                      round(crown, 3), "class": cls, "source": source}  # fmt: skip
+        if trunk > 0:
+            attributes["trunkDiameter"] = round(trunk * s_xy, 3)
+        objects[f"plant-{tree_id}"] = {
             "type": "SolitaryVegetationObject",
             "attributes": attributes,
             "geometry": [
                 {
                     "type": "GeometryInstance",
-                    "template": template_of[int(plants.species[k])],
-                    "boundaries": [feet[k]],
+                    "template": template_of[species],
+                    "boundaries": [foot],
                     "transformationMatrix": [s_xy, 0.0, 0.0, 0.0, 0.0, s_xy, 0.0, 0.0, 0.0, 0.0, s_z, 0.0,
                                              0.0, 0.0, 0.0, 1.0],
                 }
