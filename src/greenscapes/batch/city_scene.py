@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import struct
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -165,3 +166,11 @@ def city_scene_glb(
     if nodes:
         chunks += struct.pack("<II", len(buffer.data), 0x004E4942) + bytes(buffer.data)
     return struct.pack("<III", 0x46546C67, 2, 12 + len(chunks)) + chunks
+
+
+def write_city_scene(plants: list[dict[str, Any]], lots_lonlat: list[BaseGeometry], frame: LocalFrame,
+                     path: Path) -> None:  # fmt: skip
+    """Write :func:`city_scene_glb` of the plants and lots, with the species library, to ``path``."""
+    from greenscapes.plants.species import load_library
+
+    path.write_bytes(city_scene_glb(plants, lots_lonlat, frame, load_library()))

@@ -49,27 +49,23 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from greenscapes.batch.keys import finished_record, lot_key, lot_seed
 from greenscapes.batch.lots import LotChoice, LotQuery, district_frame, lot_folder_name, select_lots
 from greenscapes.batch.task import DONE, FAILED, SKIPPED, BatchRequest, LotTask, run_lot, warm_up
 from greenscapes.config import SiteConfig
 from greenscapes.errors import ConfigError, InputError
-from greenscapes.export.outdir import check_output_dir, write_json
+from greenscapes.export.outdir import check_output_dir, write_atomic, write_json
 from greenscapes.gc_pause import paused_gc
 from greenscapes.progress import QUIET, Progress
-
-if TYPE_CHECKING:
-    import pandas as pd
-    from shapely.geometry.base import BaseGeometry
-
-    from greenscapes.geo import LocalFrame
 
 #: The batch's command in its manifest.
 COMMAND = "batch"
 #: The lot folders' parent in ``--out``.
 LOTS_DIR = "lots"
+#: The prefix of a merged file being written, renamed to its name when every one is done.
+_STAGING = ".staging."
 
 
 @dataclass(frozen=True)
@@ -89,10 +85,10 @@ def _check_dask() -> None:
 
 
 def _warm_up_client() -> None:
-    """Import what the client runs after the lots (the merge's pandas, glTF and GeoPackage writers;
-    a worker draws the city map), counted in the cluster start as the workers' warm-up is."""
-    from greenscapes.batch import city_map, city_scene  # noqa: F401
-    from greenscapes.export import gpkg  # noqa: F401
+    """Import what the client runs after the lots (the merge's GeoJSON, pandas and CSV writers; the
+    workers make the other merged files), counted in the cluster start as the workers' warm-up is."""
+    from greenscapes.batch import city_map, city_scene, merge  # noqa: F401
+    from greenscapes.export import geojson, gpkg, inventory  # noqa: F401
 
 
 def _check(path: Path, request: BatchRequest, out_dir: Path, map_metric: str) -> None:
@@ -310,25 +306,30 @@ def _merge(
     source: dict[str, Any],
 ) -> int:
     """Write the merged outputs (module docstring, step 5) from the lots' ``records`` (with their
-    outputs when placed now); returns the number of plants. The city map, and the district's
-    rasters and CityJSON (:func:`~greenscapes.batch.merge.write_district_exports`), are made on
-    workers of ``client`` while the client writes the other files (matplotlib holds the GIL: half
-    the merge's time, 0.4–0.7 s for central Helsinki), each into a staging file renamed when done."""
+    outputs when placed now); returns the number of plants.
+
+    The client writes summary.csv, layout.geojson, the inventory's CSV and scene.glb; the workers
+    of ``client`` make the rest at the same time (the city map, held by matplotlib's GIL, took half
+    the merge's time in one process): the city map, the GeoPackage and the district's rasters and
+    CityJSON (:func:`~greenscapes.batch.merge.write_district_exports`). scene.glb and the workers'
+    files go to staging files, renamed when all are done.
+    """
     from greenscapes.batch.city_map import city_map_picture
-    from greenscapes.batch.city_scene import city_scene_glb
+    from greenscapes.batch.city_scene import write_city_scene
     from greenscapes.batch.merge import (
         district_inventory,
         lot_outputs,
         merged_features,
         rows_csv,
         summary_columns,
-        write_atomic,
+        write_district_exports,
     )
     from greenscapes.batch.task import OUTPUTS
+    from greenscapes.export.canopy_rasters import CDSM_FILE, TDSM_FILE
+    from greenscapes.export.cityjson import CITYJSON_FILE
     from greenscapes.export.geojson import feature_collection_text
     from greenscapes.export.gpkg import GPKG_FILE, write_inventory_gpkg
     from greenscapes.export.inventory import INVENTORY_FILE, inventory_csv
-    from greenscapes.plants.species import load_library
 
     done = [(c, r) for c, r in zip(choices, rows, strict=True) if r["status"] == DONE]
     outputs = []
@@ -337,55 +338,33 @@ def _merge(
         folder = out_dir / LOTS_DIR / lot_folder_name(choice.lot_id)
         outputs.append((choice.lot_id, record if all(k in record for k in OUTPUTS) else lot_outputs(folder)))
     frame = district_frame([c.feature.geometry for c in choices])
+    exports = out_dir / "exports"
+    for stale in [*out_dir.glob(f"{_STAGING}*"), *exports.glob(f"{_STAGING}*")]:
+        stale.unlink()
+    staged: list[tuple[Path, Path]] = []
+
+    def staging(path: Path) -> Path:
+        staged.append((path.with_name(_STAGING + path.name), path))
+        return staged[-1][0]
+
     write_atomic(out_dir / "summary.csv", rows_csv(rows, summary_columns(request.refine)))
     members = source | {"crs": frame.crs, "lots": [lot_id for lot_id, _ in outputs]}
     plants = merged_features([(lot_id, out["layout"]) for lot_id, out in outputs])
-    picture = out_dir / ".city_map.staging.png"
     lots = [(r, c.feature.geometry) for c, r in zip(choices, rows, strict=True)]
-    drawn = client.submit(city_map_picture, lots, plants, frame, map_metric, picture, pure=False)
+    picture = staging(out_dir / "city_map.png")
+    futures = [client.submit(city_map_picture, lots, plants, frame, map_metric, picture, pure=False)]
     write_atomic(out_dir / "layout.geojson", feature_collection_text(plants, {"greenscapes_batch": members}))
     inventory = district_inventory([(lot_id, out["inventory"]) for lot_id, out in outputs], frame)
-    exports = out_dir / "exports"
-    lot_shapes = [(c.lot_id, c.name, c.feature.geometry) for c, _ in done]
-    exported, renames = _submit_district_exports(client, exports, inventory, lot_shapes, frame)
+    if len(inventory):  # a district without plants has no rasters, CityJSON or GeoPackage
+        exports.mkdir(parents=True, exist_ok=True)
+        shapes = [(c.lot_id, c.name, c.feature.geometry) for c, _ in done]
+        paths = tuple(staging(exports / name) for name in (CDSM_FILE, TDSM_FILE, CITYJSON_FILE))
+        futures.append(client.submit(write_district_exports, inventory, shapes, frame, paths, pure=False))
+        futures.append(client.submit(write_inventory_gpkg, inventory, frame.crs, staging(exports / GPKG_FILE),
+                                     pure=False))  # fmt: skip
     write_atomic(exports / INVENTORY_FILE, inventory_csv(inventory))
-    staging = exports / f".staging.{GPKG_FILE}"
-    staging.unlink(missing_ok=True)
-    if len(inventory):
-        write_inventory_gpkg(inventory, frame.crs, staging)
-        os.replace(staging, exports / GPKG_FILE)
-    glb = city_scene_glb(plants, [c.feature.geometry for c, _ in done], frame, load_library())
-    write_atomic(out_dir / "scene.glb", glb)
-    drawn.result()
-    os.replace(picture, out_dir / "city_map.png")
-    if exported is not None:
-        exported.result()
-        for staging_path, path in renames:
-            os.replace(staging_path, path)
+    write_city_scene(plants, [c.feature.geometry for c, _ in done], frame, staging(out_dir / "scene.glb"))
+    client.gather(futures)
+    for staging_path, path in staged:
+        os.replace(staging_path, path)
     return len(plants)
-
-
-def _submit_district_exports(
-    client: Any,
-    exports: Path,
-    inventory: pd.DataFrame,
-    lots: list[tuple[str, str | None, BaseGeometry]],
-    frame: LocalFrame,
-) -> tuple[Any, list[tuple[Path, Path]]]:
-    """Start :func:`~greenscapes.batch.merge.write_district_exports` on a worker of ``client``,
-    into staging files of ``exports`` (stale ones removed first); returns its future (None for an
-    empty inventory: nothing is written) and the (staging, final) paths to rename when it is done."""
-    from greenscapes.batch.merge import write_district_exports
-    from greenscapes.export.canopy_rasters import CDSM_FILE, TDSM_FILE
-    from greenscapes.export.cityjson import CITYJSON_FILE
-
-    renames = [
-        (exports / f".staging.{name}", exports / name) for name in (CDSM_FILE, TDSM_FILE, CITYJSON_FILE)
-    ]
-    for staging_path, _ in renames:
-        staging_path.unlink(missing_ok=True)
-    if not len(inventory):
-        return None, renames
-    exports.mkdir(parents=True, exist_ok=True)
-    staging = tuple(staging_path for staging_path, _ in renames)
-    return client.submit(write_district_exports, inventory, lots, frame, staging, pure=False), renames

@@ -293,18 +293,20 @@ def _style_name(task: LotTask) -> str:
 
 def warm_up(request: BatchRequest, config: SiteConfig) -> None:
     """Place the embedded demo site with the batch's request (placement only) and configuration
-    into a temporary folder, deleted after, then draw its city map and write its district exports
-    there: a worker then has imported the pipeline and the writers, read the species library, run
-    the style's code paths, loaded its compiled kernels (numba's cache) and matplotlib's fonts
-    before its first lot, so that a lot's wall time is its own, and so has the merge's work that
-    runs on workers (:func:`~greenscapes.batch.city_map.city_map_picture`,
-    :func:`~greenscapes.batch.merge.write_district_exports`)."""
+    into a temporary folder, deleted after, then write there the merged files that a batch's
+    workers write (:func:`~greenscapes.batch.runner._merge`: the city map, scene.glb, the
+    GeoPackage, the district's rasters and CityJSON) for it: a worker then has imported the
+    pipeline and the writers, read the species library, run the style's code paths, loaded its
+    compiled kernels (numba's cache), matplotlib's fonts and GDAL's drivers before its first lot,
+    so that a lot's wall time is its own, and so is the merge's."""
     import dataclasses
     import tempfile
 
     from greenscapes.batch.city_map import DEFAULT_MAP_METRIC, city_map_picture
+    from greenscapes.batch.city_scene import write_city_scene
     from greenscapes.batch.lots import district_frame
     from greenscapes.batch.merge import district_inventory, write_district_exports
+    from greenscapes.export.gpkg import write_inventory_gpkg
     from greenscapes.pipeline.site import DEMO_LOT, DEMO_SITE
     from greenscapes.site.lot import LotSpec
     from greenscapes.site.read import read_site_features
@@ -320,7 +322,9 @@ def warm_up(request: BatchRequest, config: SiteConfig) -> None:
             return
         rows = [(record["row"], lot)]
         city_map_picture(rows, record["layout"], frame, DEFAULT_MAP_METRIC, folder / "map.png")
+        write_city_scene(record["layout"], [lot], frame, folder / "scene.glb")
         inventory = district_inventory([(DEMO_LOT, record["inventory"])], frame)
         if len(inventory):
+            write_inventory_gpkg(inventory, frame.crs, folder / "plants.gpkg")
             paths = (folder / "cdsm.tif", folder / "tdsm.tif", folder / "city.json")
             write_district_exports(inventory, [(DEMO_LOT, None, lot)], frame, paths)

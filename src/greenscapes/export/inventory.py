@@ -71,29 +71,27 @@ def inventory_table(scene: Scene) -> pd.DataFrame:
     lonlat = frame.local_to_lonlat(scene.xy_m) if len(scene) else np.zeros((0, 2))
     species = [lib.species[int(j)] for j in scene.species]
     ox, oy = frame.origin_xy_m
-    table = pd.DataFrame(
+    r = np.round  # the columns' decimals: 1 mm, 1e-8° (about 1 mm), 0.1 cm, 0.1 kg
+    return pd.DataFrame(
         {
             "tree_id": np.arange(1, len(scene) + 1),
             "species": [s.name for s in species],
             "common_name": [s.common_name for s in species],
             "class": [PLANT_CLASSES[int(c)] for c in scene.cls],
             "source": np.where(scene.existing, EXISTING_SOURCE, DESIGN_SOURCE),
-            "x_m": scene.xy_m[:, 0] + ox,
-            "y_m": scene.xy_m[:, 1] + oy,
-            "lon_deg": lonlat[:, 0],
-            "lat_deg": lonlat[:, 1],
-            "total_height_m": z[:, 2],
-            "crown_base_height_m": centres[:, 2] - axes[:, 2],
-            "crown_width_ns_m": 2.0 * z[:, 1],
-            "crown_width_ew_m": 2.0 * z[:, 0],
-            "dbh_cm": dbh_cm(lib, scene.species, z[:, 0] + z[:, 1]),
-            "biomass_kg": biomass_kg(scene),
+            "x_m": r(scene.xy_m[:, 0] + ox, 3),
+            "y_m": r(scene.xy_m[:, 1] + oy, 3),
+            "lon_deg": r(lonlat[:, 0], 8),
+            "lat_deg": r(lonlat[:, 1], 8),
+            "total_height_m": r(z[:, 2], 3),
+            "crown_base_height_m": r(centres[:, 2] - axes[:, 2], 3),
+            "crown_width_ns_m": r(2.0 * z[:, 1], 3),
+            "crown_width_ew_m": r(2.0 * z[:, 0], 3),
+            "dbh_cm": r(dbh_cm(lib, scene.species, z[:, 0] + z[:, 1]), 1),
+            "biomass_kg": r(biomass_kg(scene), 1),
         },
         columns=list(COLUMNS),
     )
-    return table.round({"x_m": 3, "y_m": 3, "lon_deg": 8, "lat_deg": 8, "total_height_m": 3,
-                        "crown_base_height_m": 3, "crown_width_ns_m": 3, "crown_width_ew_m": 3,
-                        "dbh_cm": 1, "biomass_kg": 1})  # fmt: skip
 
 
 def inventory_csv(table: pd.DataFrame) -> str:

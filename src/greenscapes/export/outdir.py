@@ -88,6 +88,27 @@ def staged_output(out_dir: Path, command: str, overwrite: bool = False) -> Itera
         shutil.rmtree(stage, ignore_errors=True)
 
 
+#: The mode of a file written by :func:`write_atomic`: readable by all, as files written directly
+#: are under the usual umask (a temporary file is private, 0o600).
+FILE_MODE = 0o644
+
+
+def write_atomic(path: Path, data: bytes | str) -> None:
+    """Write ``data`` (text as UTF-8, ``\\n`` line ends kept) to ``path`` through a temporary file
+    in its folder (made if missing) and one rename, with :data:`FILE_MODE`; on an error the
+    temporary file is removed and ``path`` left as it was."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+        os.chmod(tmp, FILE_MODE)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def write_json(path: Path, data: Any) -> None:
     """Write ``data`` as UTF-8 JSON, keys in insertion order, two-space indent."""
     path.write_text(json.dumps(data, indent=2, ensure_ascii=False, allow_nan=False) + "\n", encoding="utf-8")

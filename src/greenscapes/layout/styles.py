@@ -27,6 +27,7 @@ from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from importlib.resources import files
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 from greenscapes.errors import ConfigError
@@ -184,8 +185,10 @@ def _words(text: str) -> list[str]:
     return re.findall(r"[a-z0-9]+", text.lower().replace("é", "e").replace("-", " "))
 
 
-def score_styles(prompt: str) -> dict[str, float]:
-    """The score of every style for a prompt (see the module docstring)."""
+@lru_cache(maxsize=64)
+def score_styles(prompt: str) -> Mapping[str, float]:
+    """The score of every style for a prompt (see the module docstring), read-only: kept per
+    prompt, since a batch resolves its one prompt for every lot (2 ms each)."""
     words = _words(prompt)
     styles = load_styles()
     # every occurrence of every synonym phrase: (word span, style)
@@ -202,14 +205,14 @@ def score_styles(prompt: str) -> dict[str, float]:
         for span, name in found
         if not any(len(o) > len(span) and o.start <= span.start and span.stop <= o.stop for o, _ in found)
     ]
-    scores = {}
+    scores: dict[str, float] = {}
     for name, style in styles.items():
         # nor do the words of another style's phrase for this style's keywords
         free = [w for i, w in enumerate(words) if not any(i in span for span, n in kept if n != name)]
         score = _SYNONYM_SCORE * sum(n == name for _, n in kept)
         score += sum(w for kw, w in style.keywords.items() if any(word.startswith(kw) for word in free))
         scores[name] = score
-    return scores
+    return MappingProxyType(scores)
 
 
 @dataclass(frozen=True)

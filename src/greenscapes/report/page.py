@@ -15,13 +15,12 @@ staged) and writes only its own file; the same folder gives the same bytes.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from importlib.resources import files
 from pathlib import Path
 
 from greenscapes import __version__
 from greenscapes.errors import OutputError
+from greenscapes.export.outdir import write_atomic
 from greenscapes.report import sections
 from greenscapes.report.html import esc
 from greenscapes.report.run_folder import RunFolder, read_run
@@ -31,7 +30,6 @@ from greenscapes.report.viewer import viewer_scripts
 REPORT_FILE = "report.html"
 #: The page's generator meta tag: how a report is told from other files.
 GENERATOR = '<meta name="generator" content="greenscapes report">'
-_FILE_MODE = 0o644
 #: No request of any kind: scripts and styles inline, pictures as data URIs.
 _CSP = "default-src 'none'; script-src 'unsafe-inline'; style-src 'unsafe-inline'; img-src data: blob:"
 
@@ -68,22 +66,14 @@ def report_html(run: RunFolder) -> str:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename (the
-    file readable by all, as the run's other files; a temporary file is private)."""
+    """Write ``text`` to ``path`` (:func:`~greenscapes.export.outdir.write_atomic`), into an
+    existing folder."""
     if not path.parent.is_dir():
         raise OutputError(f"{path}: its folder {path.parent} does not exist")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        write_atomic(path, text)
     except OSError as exc:
         raise OutputError(f"{path}: cannot be written ({exc.strerror or type(exc).__name__})") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.chmod(tmp, _FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_report(run_dir: Path, out: Path | None = None) -> Path:
