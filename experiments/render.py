@@ -42,22 +42,35 @@ def img(name: str, alt: str) -> str:
     return f"![{alt}](results/{name})\n"
 
 
-TERM_LABEL = {
-    "svf": "SVF, deviation from 0.75",
-    "skyline": "skyline fit, from 0.30",
-    "path_shade": "path shade, from 0.30",
-    "acoustic": "mean ΔL, from 0.8 dB [dB]",
-    "biomass": "biomass, from 24 t/ha [t/ha]",
-    "cost": "**total cost E**",
-}
+#: What each term of the robustness tables measures, and the unit of its target; the target is
+#: read from the preset the experiment refined toward (its record's ``settings.preset``).
+TERM_NAME = {"svf": ("SVF", ""), "skyline": ("skyline fit", ""), "path_shade": ("path shade", ""),
+             "acoustic": ("mean ΔL", " dB"), "biomass": ("biomass", " t/ha")}  # fmt: skip
+
+
+def _targets(preset_name: str) -> dict[str, str]:
+    """Term → its target in the preset with its unit ("0.75", "0.8 dB")."""
+    from greenscapes.optimize.objective import preset
+
+    return {t.name: f"{f(t.target)}{TERM_NAME[t.name][1]}" for t in preset(preset_name).terms
+            if t.target is not None and t.name in TERM_NAME}  # fmt: skip
+
+
+def term_label(term: str, preset_name: str) -> str:
+    """A robustness table's row label: the term and its target in the preset."""
+    if term == "cost":
+        return "**total cost E**"
+    name, unit = TERM_NAME[term]
+    return f"{name}, deviation from {_targets(preset_name)[term]}" + (f" [{unit.strip()}]" if unit else "")
 
 
 def robustness(r: Record) -> str:
     s = r["settings"]
+    goals = ", ".join(f"{TERM_NAME[t][0]} {v}" for t, v in _targets(s["preset"]).items())
     out = [
         "## 1. Robustness over independent priors (the paper's Table 1)\n",
-        "The `targets` preset (SVF 0.75, skyline fit 0.30, path shade 0.30, mean ΔL 0.8 dB, biomass "
-        "24 t/ha). Per term: the absolute deviation of its metric from the target, μ ± σ over the runs. "
+        f"The `{s['preset']}` preset ({goals}). Per term: the absolute deviation of its metric from "
+        "the target, μ ± σ over the runs. "
         "The real park is the site's mapped trees as they stand (`--prior existing`, scored, not refined). "
         f"Paper: total cost {paper.TABLE1_COST_REAL} (real) / {paper.TABLE1_COST_PRIOR[0]} ± "
         f"{paper.TABLE1_COST_PRIOR[1]} (prior) / {paper.TABLE1_COST_OPTIMISED[0]} ± "
@@ -73,7 +86,7 @@ def robustness(r: Record) -> str:
             "mapped trees\n"
         )
         rows = [
-            [TERM_LABEL[t], f(v["real"]), pm(v["prior"]), pm(v["optimised"])]
+            [term_label(t, s["preset"]), f(v["real"]), pm(v["prior"]), pm(v["optimised"])]
             for t, v in site["table"].items()
         ]
         out.append(table(["term", "real park", "prior", "optimised"], rows))

@@ -2,11 +2,11 @@
 
 The reference layout is a real park as mapped: Kaisaniemen puisto's 183 ``natural=tree`` nodes
 (``--prior existing``), scored with every surrogate. On each site, N independent proposals of the
-README's prompt (seeds 0 … N − 1, standing trees kept) are refined with the ``targets`` preset for G
-generations. Per target term i and run, the absolute deviation |m_i − t_i| of its metric from the
-target; the table gives μ ± σ over the runs for the real park, the priors and the optimised
-layouts, and the total cost E = Σ w_i·((m_i − t_i)/s_i)² + w_reg·reg of each. The demo site's
-mapped state has no trees, so its "real park" column is the bare lot.
+README's prompt (seeds 0 … N − 1, standing trees kept) are refined with the ``targets`` preset
+(:data:`PRESET`) for G generations. Per target term i and run, the absolute deviation |m_i − t_i|
+of its metric from the target; the table gives μ ± σ over the runs for the real park, the priors
+and the optimised layouts, and the total cost E = Σ w_i·((m_i − t_i)/s_i)² + w_reg·reg of each.
+The demo site's mapped state has no trees, so its "real park" column is the bare lot.
 """
 
 from __future__ import annotations
@@ -20,6 +20,8 @@ from greenscapes.optimize.refine import RefineConfig
 from greenscapes.pipeline.propose import ProposeRequest
 
 NAME = "robustness"
+#: The objective every run is refined toward and scored with.
+PRESET = "targets"
 
 
 def settings(ctx: Context) -> dict[str, Any]:
@@ -28,6 +30,7 @@ def settings(ctx: Context) -> dict[str, Any]:
         "demo": {"runs": ctx.pick(2, 30), "generations": ctx.pick(2, 25), "popsize": None},
         "kaisaniemi": {"runs": ctx.pick(2, 5), "generations": ctx.pick(1, 12), "popsize": ctx.pick(4, None)},
         "executor": ctx.executor,
+        "preset": PRESET,
     }
 
 
@@ -39,7 +42,7 @@ def _executor(ctx: Context, site: SiteSpec) -> str:
 def reference(site: SiteSpec) -> dict[str, Any]:
     """The mapped trees of the site as the layout, scored."""
     prep = prepare(site, ProposeRequest("", prior="existing"))
-    goal = preset("targets")
+    goal = preset(PRESET)
     return {
         "instances": len(prep.prior),
         "metrics": prep.metrics,
@@ -51,7 +54,7 @@ def reference(site: SiteSpec) -> dict[str, Any]:
 
 def one_run(ctx: Context, site: SiteSpec, seed: int, generations: int, popsize: int | None) -> dict[str, Any]:
     """One prior (seed) refined with ``targets``."""
-    goal = preset("targets")
+    goal = preset(PRESET)
     prep = prepare(site, ProposeRequest(PROMPT, seed=seed))
     config = RefineConfig(generations=generations, seed=seed, popsize=popsize)
     record, _ = refine(prep, goal, config, _executor(ctx, site), ctx.workers)

@@ -8,9 +8,10 @@
 3. The cluster: a ``distributed`` LocalCluster of ``workers`` single-threaded processes (default:
    every core), or the running scheduler at ``scheduler`` (its workers must see the file and
    ``--out`` at the same paths). Each worker warms up before the lots start
-   (:func:`~greenscapes.batch.task.warm_up`: the batch's placement on the demo site, so imports,
-   the species library, the style's code paths and the compiled kernels), and the client imports
-   what the merge needs: both are counted in the cluster start, which is timed apart from the lots.
+   (:func:`~greenscapes.batch.task.warm_up`: the batch's placement on the demo site and the merged
+   files the workers write, so imports, the species library, the style's code paths, the compiled
+   kernels, fonts and GDAL drivers), and the client imports what the merge needs: both are counted
+   in the cluster start, which is timed apart from the lots.
 4. One task per lot (:func:`~greenscapes.batch.task.run_lot`), seeded from (lot id, seed); a lot
    whose folder holds a finished record of the same key
    (:func:`~greenscapes.batch.keys.finished_record`) is not designed again. A worker that dies
@@ -22,7 +23,9 @@
    :mod:`~greenscapes.batch.city_map`, and the district exports of
    :mod:`~greenscapes.export.canopy_rasters` and :mod:`~greenscapes.export.cityjson`) are rebuilt
    in lot order from the lots' outputs (as the tasks returned them, or read from the folders of
-   lots finished before), each file written whole by one rename.
+   lots finished before), each file written whole by one rename; the client and the workers
+   write them at the same time (:func:`_merge`), without the cyclic garbage collector
+   (:func:`~greenscapes.gc_pause.paused_gc`).
 
 Output folder::
 
