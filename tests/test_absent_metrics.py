@@ -1,6 +1,8 @@
 """Every metric finite or explicitly absent: ``greenscapes evaluate`` end to end on synthetic GeoJSON
-lots without paths (path shade absent, receivers on the grass) and wholly within 15 m of the main
-road (no receivers: the acoustic terms absent too); metrics.json is strict JSON, the table prints "—"."""
+lots without paths (path shade absent, receivers on the grass), wholly within 15 m of the main
+road (no receivers: the acoustic terms absent too) and without any road (no noise source: the
+acoustic terms absent, no acoustic picture); metrics.json is strict JSON, the table prints "—".
+``greenscapes design`` stops on a weighted absent term; a batch's lot is designed without it."""
 
 from __future__ import annotations
 
@@ -22,16 +24,17 @@ def _poly(coords: list[tuple[float, float]], props: dict, ident: str) -> dict:
             "geometry": {"type": "Polygon", "coordinates": [[*coords, coords[0]]]}}  # fmt: skip
 
 
-def _site(path: Path, lot: list[tuple[float, float]], road_lat: float) -> Path:
+def _site(path: Path, lot: list[tuple[float, float]], road_lat: float | None) -> Path:
     """A park polygon (``way/1``), a 3-storey building and a primary road along latitude
-    ``road_lat``; no footway."""
-    line = {"type": "LineString", "coordinates": [[24.999, road_lat], [25.003, road_lat]]}
-    road = {"type": "Feature", "id": "way/3", "properties": {"highway": "primary"}, "geometry": line}
+    ``road_lat`` (None: no road); no footway."""
     features = [
         _poly(lot, {"leisure": "park", "name": "No Path Park"}, "way/1"),
         _poly(BUILDING, {"building": "yes", "building:levels": "3"}, "way/2"),
-        road,
     ]
+    if road_lat is not None:
+        line = {"type": "LineString", "coordinates": [[24.999, road_lat], [25.003, road_lat]]}
+        road = {"type": "Feature", "id": "way/3", "properties": {"highway": "primary"}, "geometry": line}
+        features.append(road)
     path.write_text(json.dumps({"type": "FeatureCollection", "features": features}))
     return path
 
@@ -53,7 +56,9 @@ def _walk_numbers(value: Any) -> list[float]:
     return [float(value)] if isinstance(value, (int, float)) and not isinstance(value, bool) else []
 
 
-def _evaluate(site: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> tuple[dict[str, Any], str]:
+def _evaluate(
+    site: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], heard: bool = True
+) -> tuple[dict[str, Any], str]:
     proposal = tmp_path / "p"
     assert main(["propose", str(site), "--lot", "way/1", "--prompt", "a dense woodland",
                  "--out", str(proposal), "-q"]) == 0  # fmt: skip
@@ -63,7 +68,8 @@ def _evaluate(site: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     table = capsys.readouterr().out
     metrics = _strict((out / "metrics.json").read_text())
     assert all(math.isfinite(x) for x in _walk_numbers(metrics))
-    assert {"path_shade.png", "acoustic.png"} <= {p.name for p in out.iterdir()}
+    pictures = {p.name for p in out.iterdir()}
+    assert "path_shade.png" in pictures and ("acoustic.png" in pictures) == heard
     return metrics, table
 
 
@@ -97,6 +103,20 @@ def test_a_lot_within_15_m_of_the_road(tmp_path: Path, capsys: pytest.CaptureFix
     assert rows and all("—" in line for line in rows)
 
 
+def test_a_lot_without_a_road(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """No road on the site and no source given: no noise source, so the acoustic terms are absent
+    (null, "—"), there are no receivers and no source, no acoustic picture; the views and the
+    biomass are computed as on the same lot with its road."""
+    lot = [(25.0, 60.0), (25.002, 60.0), (25.002, 60.001), (25.0, 60.001)]
+    metrics, table = _evaluate(_site(tmp_path / "site.geojson", lot, None), tmp_path, capsys, heard=False)
+    for key in ("acoustic_db", "acoustic_db_mean", "path_shade", "shaded_fraction"):
+        assert metrics[key] is None, key
+    assert metrics["receivers"] == [] and metrics["source_m"] is None
+    assert isinstance(metrics["svf"], float) and metrics["biomass_kg"] > 0
+    rows = [line for line in table.splitlines() if "acoustic" in line or "receivers, dB" in line]
+    assert rows and all("—" in line for line in rows)
+
+
 def test_a_geojson_site_without_feature_ids_is_found_again(tmp_path: Path) -> None:
     """The lot of a GeoJSON site whose features carry no id (``feature/0``) is recorded as the
     default lot, and evaluate reloads it without being told."""
@@ -125,7 +145,8 @@ def test_design_on_a_lot_without_paths_names_the_term_it_cannot_pursue(
                  "--executor", "serial", "-q", "--out", str(out)])  # fmt: skip
     err = capsys.readouterr().err
     assert code == 2 and not out.exists()
-    assert "path_shade (path_shade)" in err and "cannot be computed on this lot" in err
+    assert "path_shade (path_shade: needs paths in the lot)" in err
+    assert "cannot be computed on this lot" in err and "acoustic" not in err  # the road is there
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
@@ -144,3 +165,58 @@ def test_design_leaves_an_unweighted_absent_term_null(
     for stage in ("prior", "refined"):
         assert record[stage]["terms"]["path_shade"] is None and record[stage]["metrics"]["path_shade"] is None
         assert math.isfinite(record[stage]["terms"]["biomass"])
+
+
+def test_design_without_a_road_names_the_acoustic_term_or_designs_without_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """On a lot with neither paths nor a road, targets weighs two terms that cannot be computed:
+    design names both in one line (exit 2, nothing written); most-biomass, which weighs neither,
+    designs it with the acoustic terms null."""
+    lot = [(25.0, 60.0), (25.002, 60.0), (25.002, 60.001), (25.0, 60.001)]
+    site = _site(tmp_path / "site.geojson", lot, None)
+    base = ["design", str(site), "--lot", "way/1", "--prompt", "a dense woodland", "--generations", "1",
+            "--executor", "serial", "-q"]  # fmt: skip
+    out = tmp_path / "d"
+    assert main([*base, "--out", str(out)]) == 2 and not out.exists()
+    err = capsys.readouterr().err
+    assert "path_shade (path_shade: needs paths in the lot)" in err
+    assert "acoustic (acoustic_db_mean: needs a road" in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert main([*base, "--preset", "most-biomass", "--out", str(out)]) == 0
+    record = _strict((out / "metrics.json").read_text())
+    assert record["dropped_terms"] == []
+    for stage in ("prior", "refined"):
+        assert record[stage]["metrics"]["acoustic_db_mean"] is None
+        assert record[stage]["terms"]["acoustic"] is None
+    assert not (out / "prior" / "acoustic.png").exists() and (out / "prior" / "path_shade.png").exists()
+
+
+def test_a_batch_lot_is_designed_without_the_terms_it_cannot_compute(tmp_path: Path) -> None:
+    """A batch's task (``run_lot``, refinement on) on the lot without paths or road: done, the two
+    terms weighted 0 and named in metrics.json and in the row's reason; its cost is the remaining
+    terms' (cost = Σ over the weighted terms left + regulariser, finite) and refined ≤ prior."""
+    from greenscapes.batch.task import DONE, BatchRequest, LotTask, run_lot
+    from greenscapes.config import SiteConfig
+    from greenscapes.optimize.objective import preset
+    from greenscapes.site.lot import LotSpec
+    from greenscapes.site.read import read_site_features
+
+    lot = [(25.0, 60.0), (25.002, 60.0), (25.002, 60.001), (25.0, 60.001)]
+    site = _site(tmp_path / "site.geojson", lot, None)
+    config = SiteConfig(margin_m=50.0, resolution_m=0.5)
+    features = read_site_features(site, LotSpec.parse("way/1"), config.margin_m)
+    request = BatchRequest(prompt="a dense woodland", generations=2)
+    record = run_lot(LotTask("way/1", "No Path Park", features, request, config, 7, tmp_path / "lot", "k"))
+    row = record["row"]
+    assert row["status"] == DONE, row["reason"]
+    assert row["reason"] == (
+        "designed without path_shade (path_shade: needs paths in the lot); acoustic (acoustic_db_mean: "
+        "needs a road (the noise source) and receivers 15 m from it)"
+    )
+    metrics = _strict((tmp_path / "lot" / "metrics.json").read_text())
+    assert [d.split(" ")[0] for d in metrics["dropped_terms"]] == ["path_shade", "acoustic"]
+    weights = {name: term["weight"] for name, term in metrics["objective"]["terms"].items()}
+    full = {t.name: t.weight for t in preset("targets").terms}
+    assert weights == full | {"path_shade": 0.0, "acoustic": 0.0} and full["acoustic"] > 0
+    assert math.isfinite(row["prior_cost"]) and row["refined_cost"] <= row["prior_cost"]

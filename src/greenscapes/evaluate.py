@@ -20,7 +20,9 @@ for one scene:
 Absent metrics. Every headline value is a finite float or ``None`` (absent), never NaN, so that
 ``metrics.json`` stays strict JSON: the view terms are absent without viewpoints, the path shade
 terms without path cells in the lot, the acoustic terms without receivers (a lot lying wholly
-within 15 m of the source; see :mod:`~greenscapes.sim.acoustics`).
+within 15 m of the source; see :mod:`~greenscapes.sim.acoustics`) or without a noise source (no
+road on the site and no source given: no acoustic model is built, :attr:`Metrics.acoustic` is
+None and no acoustic picture is drawn).
 
 For the refinement loop, :meth:`Evaluator.values` computes the same headline values (bit for bit)
 without keeping the view buffers or fields that only feed pictures, and
@@ -53,6 +55,7 @@ from greenscapes.sim.acoustics import (
     AcousticModel,
     AcousticResult,
     Crowns,
+    has_noise_source,
     mean_attenuation_db,
 )
 from greenscapes.sim.biomass import biomass_kg
@@ -81,8 +84,18 @@ METRIC_KEYS: tuple[str, ...] = (
 )
 #: The view terms (means over the viewpoints; absent without viewpoints).
 VIEW_KEYS: tuple[str, ...] = ("svf", "skyline_flatness", "skyline_periodicity", "skyline_fit")
+#: What each metric needs on the lot to be computed (module docstring, absent metrics).
+ABSENT_NEEDS: dict[str, str] = {
+    **dict.fromkeys(VIEW_KEYS, "viewpoints"),
+    "path_shade": "paths in the lot",
+    "shaded_fraction": "paths in the lot",
+    "acoustic_db": "a road (the noise source) and receivers 15 m from it",
+    "acoustic_db_mean": "a road (the noise source) and receivers 15 m from it",
+}
 #: Version of what :func:`site_fingerprint` hashes; bump it when that changes.
 FINGERPRINT_VERSION = 1
+#: The receiver terms (ΔL per receiver, energy-mean ΔL) of a site without a noise source.
+_SILENT: tuple[np.ndarray, float] = (np.zeros(0), math.nan)
 
 
 @dataclass(frozen=True)
@@ -138,7 +151,7 @@ class Metrics:
     per_view: list[dict[str, float]]
     biomass_per_instance_kg: np.ndarray
     shade: ShadeResult
-    acoustic: AcousticResult
+    acoustic: AcousticResult | None
     buffers: list[dict[str, np.ndarray]]
     timings_s: dict[str, float]
 
@@ -151,11 +164,11 @@ class Metrics:
                 for h, s, f in zip(self.shade.hours, self.shade.path_shade_by_hour,
                                    self.shade.shaded_fraction_by_hour, strict=True)
             ],
-            "receivers": [
+            "receivers": [] if self.acoustic is None else [
                 {"x_m": float(p[0]), "y_m": float(p[1]), "z_m": float(p[2]), "attenuation_db": _finite(a)}
                 for p, a in zip(self.acoustic.receivers_m, self.acoustic.attenuation_db, strict=True)
             ],
-            "source_m": [float(v) for v in self.acoustic.source_m],
+            "source_m": None if self.acoustic is None else [float(v) for v in self.acoustic.source_m],
         }  # fmt: skip
 
 
@@ -186,7 +199,8 @@ class Evaluator:
         self.buildings = site_buildings(site)
         self.sun = site_sun_path(site, config.sun)
         self.shade_model = ShadeModel(site, masks, self.sun, config.shade)
-        self.acoustic_model = AcousticModel(site, masks, config.acoustic, source=config.source_m)
+        self.acoustic_model = (AcousticModel(site, masks, config.acoustic, source=config.source_m)
+                               if has_noise_source(site, config.source_m) else None)  # fmt: skip
         self._target = None if config.skyline_target is None else np.asarray(config.skyline_target, float)
         self._lot_ha = site.lot_area_m2 / 1e4
 
@@ -217,7 +231,7 @@ class Evaluator:
         0.01 dB), never on the order of evaluation; every Evaluator of one refinement anchors on the
         same prior."""
         self._check_site(scene)
-        if len(self.acoustic_model.receivers_m):
+        if self.acoustic_model is not None and len(self.acoustic_model.receivers_m):
             self.acoustic_model.anchor(Crowns.from_scene(scene))
 
     def evaluate(self, scene: Scene) -> Metrics:
@@ -239,12 +253,12 @@ class Evaluator:
         clock.lap("views")
         shade = self.shade_model.evaluate(scene)
         clock.lap("shade")
-        acoustic = self.acoustic_model.evaluate(scene)
+        acoustic = None if self.acoustic_model is None else self.acoustic_model.evaluate(scene)
         clock.lap("acoustics")
         biomass = biomass_kg(scene)
         clock.lap("biomass")
-        values = self._headline(per_view, (shade.path_shade, shade.shaded_fraction),
-                                (acoustic.attenuation_db, acoustic.acoustic_db), biomass)  # fmt: skip
+        heard = _SILENT if acoustic is None else (acoustic.attenuation_db, acoustic.acoustic_db)
+        values = self._headline(per_view, (shade.path_shade, shade.shaded_fraction), heard, biomass)
         return Metrics(values, per_view, biomass, shade, acoustic, buffers, clock.laps)
 
     def values(self, scene: Scene) -> dict[str, float | None]:
@@ -264,7 +278,7 @@ class Evaluator:
             svf = disc_sky_view_factor(disc, v.fisheye_px, v.projection)
             per_view.append(self._view_metrics(svf, eye_cls))
         shade = self.shade_model.values(scene) if self.shade_model.has_paths else (math.nan, math.nan)
-        acoustic = self.acoustic_model.attenuation(scene)
+        acoustic = _SILENT if self.acoustic_model is None else self.acoustic_model.attenuation(scene)
         return self._headline(per_view, shade, acoustic, biomass_kg(scene))
 
     def scene_from_arrays(

@@ -260,6 +260,7 @@ def _design(task: LotTask, clock: _Clock) -> dict[str, Any]:
         objective=preset(request.preset),
         refine=RefineConfig(generations=request.generations, seed=task.seed % (1 << 32)),
         executor="serial",
+        drop_absent_terms=True,
     )  # fmt: skip
     with clock.stage("design"):
         record = run_design(task.features.path, task.lot_id, design, task.lot_dir, task.config,
@@ -281,6 +282,8 @@ def _design(task: LotTask, clock: _Clock) -> dict[str, Any]:
     prior_cost = record["prior"]["cost"]
     row["cost_ratio"] = record["refined"]["cost"] / prior_cost if prior_cost else None
     row["resolution_m"] = binding["config"]["resolution_m"]
+    if record["dropped_terms"]:
+        row["reason"] = f"designed without {'; '.join(record['dropped_terms'])}"
     return row
 
 

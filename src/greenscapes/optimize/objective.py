@@ -20,9 +20,10 @@ Objectives are data: a TOML file with ``name``, ``summary``, one ``[terms.NAME]`
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cache
 from importlib.resources import files
@@ -99,14 +100,15 @@ class Objective:
             out[t.name] = t.value(float(v)) if v is not None and math.isfinite(v) else math.nan
         return out
 
-    def absent_terms(self, metrics: Mapping[str, float | None]) -> list[str]:
-        """``term (metric)`` of each weighted term whose metric is missing or not finite."""
+    def absent_terms(self, metrics: Mapping[str, float | None]) -> list[Term]:
+        """The weighted terms whose metric is missing or not finite."""
         values = self.term_values(metrics)
-        return [
-            f"{t.name} ({t.metric})"
-            for t in self.terms
-            if t.weight != 0.0 and not math.isfinite(values[t.name])
-        ]
+        return [t for t in self.terms if t.weight != 0.0 and not math.isfinite(values[t.name])]
+
+    def without(self, names: Sequence[str]) -> Objective:
+        """The objective with the terms ``names`` weighted 0 (still reported, no longer counted)."""
+        terms = tuple(dataclasses.replace(t, weight=0.0) if t.name in names else t for t in self.terms)
+        return dataclasses.replace(self, terms=terms)
 
     def cost(self, metrics: Mapping[str, float | None], regularizer: float = 0.0) -> float:
         """E = Σ w_i·term_i + w_reg·reg; ``inf`` when a weighted term cannot be computed."""

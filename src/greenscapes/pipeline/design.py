@@ -49,7 +49,10 @@ _CHECKPOINT_VERSION = 1
 @dataclass(frozen=True)
 class DesignRequest:
     """What ``greenscapes design`` asks for besides the site: the proposal, the objective, the
-    search and where it runs."""
+    search and where it runs. ``drop_absent_terms`` (``greenscapes batch``'s): a weighted term that
+    cannot be computed on the lot (its metric absent for the prior: path shade without paths, the
+    acoustic terms without a road) is weighted 0 for this lot, and named in metrics.json's
+    ``dropped_terms``, instead of stopping the run."""
 
     propose: ProposeRequest
     objective: Objective
@@ -57,6 +60,7 @@ class DesignRequest:
     executor: str = "processes"
     workers: int | None = None
     scheduler: str | None = None
+    drop_absent_terms: bool = False
 
 
 def _checkpoint_dir(out_dir: Path) -> Path:
@@ -173,14 +177,9 @@ def run_design(
         prior_result = evaluator.evaluate(prior)
         info["detail"] = f"{len(prior)} plants"
     encoding = Encoding.of(prior, field_)
-    objective = request.objective
     prior_metrics = dict(prior_result.values)
-    absent = objective.absent_terms(prior_metrics)
-    if absent:  # e.g. path shade on a lot without paths: the cost would be infinite for every layout
-        raise InputError(f"{loaded.site.source}: lot {loaded.site.lot_id}: the objective {objective.name!r} "
-                         f"weighs {', '.join(absent)}, which cannot be computed on this lot (path shade "
-                         "needs paths, the view terms viewpoints); choose another --preset or an "
-                         "--objective without it")  # fmt: skip
+    where = f"{loaded.site.source}: lot {loaded.site.lot_id}"
+    objective, dropped = _lot_objective(request, prior_metrics, where)
     search = (_load_checkpoint(checkpoint, key, resume) if resume is not None
               else start(encoding, objective, prior_metrics, request.refine))  # fmt: skip
     job = EvaluationJob.of(prior, path, loaded.lot_spec.describe() if lot else None, config, eval_config,
@@ -212,6 +211,7 @@ def run_design(
         "generations": search.generation,
         "search_dimension": encoding.dimension,
         "population": int(search.es.popsize) if search.es is not None else 0,
+        "dropped_terms": dropped,
     }
     with staged_output(out_dir, "design", True) as stage, progress.step("files written"):
         manifest = write_proposals(stage, made, propose, config, out_dir, "design")
@@ -236,6 +236,35 @@ def run_design(
         write_report(stage)
     shutil.rmtree(checkpoint, ignore_errors=True)
     return record
+
+
+def _lot_objective(
+    request: DesignRequest, prior_metrics: Mapping[str, float | None], where: str
+) -> tuple[Objective, list[str]]:
+    """The objective the lot is refined toward, and ``term (metric: needs …)`` of each term dropped
+    from it (:class:`DesignRequest`).
+
+    Raises
+    ------
+    InputError
+        A weighted term cannot be computed on the lot (the cost would be infinite for every
+        layout) and the request does not drop it, or no weighted term can be computed.
+    """
+    from greenscapes.evaluate import ABSENT_NEEDS
+
+    objective = request.objective
+    absent = objective.absent_terms(prior_metrics)
+    if not absent:
+        return objective, []
+    named = [f"{t.name} ({t.metric}: needs {ABSENT_NEEDS.get(t.metric, 'its metric')})" for t in absent]
+    if not request.drop_absent_terms:
+        raise InputError(f"{where}: the objective {objective.name!r} weighs terms that cannot be computed "
+                         f"on this lot, {'; '.join(named)}; choose another --preset or an --objective "
+                         "without them")  # fmt: skip
+    if len(absent) == sum(t.weight != 0.0 for t in objective.terms):
+        raise InputError(f"{where}: no weighted term of the objective {objective.name!r} can be computed "
+                         f"on this lot: {'; '.join(named)}")  # fmt: skip
+    return objective.without([t.name for t in absent]), named
 
 
 def _write_trajectory(path: Path, search: Any, encoding: Any, refined: Any) -> None:

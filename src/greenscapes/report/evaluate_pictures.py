@@ -21,7 +21,8 @@ def evaluate_pictures(
 ) -> None:
     """Write into ``stage``, per viewpoint, ``fisheye_K.png`` (segmentation | shaded),
     ``eye_K.png`` (segmentation with the skyline and its target) and ``eye_K_shaded.png``; and
-    ``path_shade.png`` and ``acoustic.png``, from the evaluation's own view buffers."""
+    ``path_shade.png`` and ``acoustic.png`` (none without a noise source), from the evaluation's own
+    view buffers."""
     from PIL import Image
 
     from greenscapes.report.acoustic_plots import acoustic_slice_picture
@@ -65,8 +66,9 @@ def evaluate_pictures(
     title = f"biomass {v['biomass_kg']:,.0f} kg in {len(scene)} plants"
     path_shade_picture(result.shade, scene, stage / "path_shade.png", title=title)
     mean = v.get("acoustic_db_mean")  # None: no receivers (NaN, not the mean of nothing)
-    acoustic_slice_picture(result.acoustic, stage / "acoustic.png",
-                           arithmetic_mean_db=math.nan if mean is None else float(mean))  # fmt: skip
+    if result.acoustic is not None:  # None: no noise source on the site
+        acoustic_slice_picture(result.acoustic, stage / "acoustic.png",
+                               arithmetic_mean_db=math.nan if mean is None else float(mean))  # fmt: skip
 
 
 def _eye_title(i: int, azimuth_deg: float, view: dict[str, float]) -> str:

@@ -218,6 +218,12 @@ class Transient:
     steps: int
 
 
+def has_noise_source(site: Site, source: tuple[float, float] | None) -> bool:
+    """Whether the model has a source: ``source`` given, or a road on the site to place it on
+    (:func:`source_roads`); without one the acoustic terms are absent."""
+    return source is not None or bool(site.regions_of("road"))
+
+
 def source_roads(site: Site) -> shapely.Geometry:
     """The centrelines of the site's highest-ranked roads (:data:`ROAD_RANK`), which the default
     source stands for.
