@@ -94,24 +94,13 @@ def test_every_style_plants_on_grass_only(
     assert {tuple(px) for px in proposal.image[changed].reshape(-1, 3)} <= canopy
 
 
-#: Layers planted only where they fit whole: formal's bosquets (28 m groves, three quarters of their
-#: trees on plantable ground) find no such room between the demo's paths.
-NEEDS_ROOM = {("formal", "grid_groves")}
-
-
 def test_every_planting_layer_places_plants(site: tuple[LoadedSite, SiteContext, np.ndarray]) -> None:
-    """Each layer that plants (all but the open-lawn reservations) places something on both parks
-    (on the demo, all but :data:`NEEDS_ROOM`); a layer parameter read with another meaning (the
-    arcs' radius as crown radii) left one empty."""
-    loaded, ctx, base = site
-    on_demo = loaded.site.lot_id == load_site(None, None, SiteConfig()).site.lot_id
+    """Each layer that plants (all but the open-lawn reservations) places something on both parks;
+    a layer parameter read with another meaning (the arcs' radius as crown radii) left one empty."""
+    _, ctx, base = site
     for name in STYLE_ORDER:
         counts = propose(ctx, base, load_styles()[name], seed=3).layer_counts
-        checked = [
-            (kind, n)
-            for kind, n in counts
-            if kind != "open_lawn" and not (on_demo and (name, kind) in NEEDS_ROOM)
-        ]
+        checked = [(kind, n) for kind, n in counts if kind != "open_lawn"]
         assert all(n > 0 for _, n in checked), (name, counts)
 
 

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import shapely
+from scipy.ndimage import binary_opening, label
 
 from greenscapes.layout.context import SiteContext, straight_runs
 from greenscapes.layout.instances import PLAN_SYMBOL_SCALE
@@ -518,6 +519,36 @@ def grid_groves(env: Env, p: Params) -> Candidates:
     return _concat(env, parts, float(p.get("touch", 1.0)))
 
 
+def bosquets(env: Env, p: Params) -> Candidates:
+    """Bosquets filling the compartments the path net leaves, the main vista kept open.
+
+    Trees stand on a rectangular lattice of the axis frame: at the multiples of ``spacing_m`` along
+    the axis (in step with the allées of :func:`axis_rows`) and on rows at t = ±(``axis_clear_m`` +
+    j·``row_spacing_m``), j = 0, 1, …, so that a band of 2·``axis_clear_m`` along the main axis stays
+    open and the rows mirror each other about it. A lattice point is kept when it lies at least
+    ``min_depth_m`` inside the planting mask and in a run of at least ``min_row`` such points along
+    its row (a grove is rows of trees, not single trees in the corners of a lawn). The points are
+    grouped by compartment (a 4-connected component of the planting mask): one grove, of one class
+    from the layer's ``mix``, per compartment; the placer then keeps the trees whose crowns fit (a
+    grove takes the shape of its compartment), and ``min_run`` drops the groves left too small.
+    """
+    theta = env.angle(p)
+    s0, s1, t0, t1 = env.lot_extent(theta)
+    spacing, across = float(p["spacing_m"]), float(p["row_spacing_m"])
+    clear = float(p.get("axis_clear_m", 0.0))
+    t = clear + across * np.arange(max(math.floor((max(-t0, t1) - clear) / across) + 1, 0))
+    t = np.concatenate([t, -t[t > 0]])  # the rows on both sides of the axis
+    ss, tt = np.meshgrid(spacing * np.arange(math.ceil(s0 / spacing), math.floor(s1 / spacing) + 1), t)
+    xy = env.from_frame(np.column_stack([ss.ravel(), tt.ravel()]), theta)
+    deep = env.ctx.plantable(xy) & (env.ctx.depth_at(xy) >= float(p.get("min_depth_m", 0.0)))
+    row = np.ones((1, int(p.get("min_row", 1))), dtype=bool)
+    xy = xy[binary_opening(deep.reshape(ss.shape), structure=row).ravel()]  # runs of ≥ min_row
+    compartments, n = label(env.ctx.planting)
+    compartment = env.ctx.grid.lookup(compartments, xy, 0)
+    groups, cls = env.groups(n + 1), env.classes(p, n + 1)
+    return _build(env, xy, cls[compartment], groups[compartment], float(p.get("touch", 1.0)))
+
+
 def poisson(env: Env, p: Params) -> Candidates:
     """Variable-radius Poisson-disk sampling by dart throwing (Niese et al. 2022 semi-random).
 
@@ -692,6 +723,7 @@ GENERATORS: Mapping[str, Callable[[Env, Params], Candidates]] = {
     "perimeter_belt": perimeter_belt,
     "solitaires": solitaires,
     "grid_groves": grid_groves,
+    "bosquets": bosquets,
     "poisson": poisson,
     "clustered": clustered,
     "road_belt": road_belt,
