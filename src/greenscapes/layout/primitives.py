@@ -579,9 +579,42 @@ def clustered(env: Env, p: Params) -> Candidates:
     return _concat(env, parts, float(p.get("touch", 0.85)))
 
 
+#: Step [m] at which :func:`_belt_depths` looks inward for the lawn beyond a path.
+BELT_STEP_M = 0.5
+
+
+def _belt_depths(env: Env, lines: list[np.ndarray], inward: np.ndarray, p: Params) -> np.ndarray:
+    """(rows, n) depths [m] inside the lot edge of a belt's rows at n points of the edge, NaN where a
+    row is left out there. ``lines[i]`` (n, 2) is row i's line along the edge (its points at depth 0).
+
+    Row i is planned at ``first_row_m`` + i·``row_gap_m``; where that falls off the lawn (on a path
+    along the edge, say), the row moves inward to the first depth, in :data:`BELT_STEP_M` steps and at
+    most ``skip_m`` further, that lies at least ``min_depth_m`` inside the planting mask, and the rows
+    behind it move in with it, keeping their gaps: the belt continues beyond the path instead of
+    ending at it. A row that finds no such depth is left out at that point; the next row starts from
+    where the row was planned."""
+    first, gap = float(p.get("first_row_m", 3.0)), float(p["row_gap_m"])
+    skip, min_depth = float(p.get("skip_m", 0.0)), float(p.get("min_depth_m", 0.0))
+    rows, n = len(lines), len(inward)
+    steps = BELT_STEP_M * np.arange(math.ceil((first + (rows - 1) * gap + rows * skip) / BELT_STEP_M) + 1)
+    out = np.full((rows, n), np.nan)
+    planned = np.full(n, first)
+    for i, line in enumerate(lines):
+        pts = line[:, None, :] + inward[:, None, :] * steps[None, :, None]
+        flat = pts.reshape(-1, 2)
+        ok = (env.ctx.plantable(flat) & (env.ctx.depth_at(flat) >= min_depth)).reshape(n, len(steps))
+        ok &= (steps[None, :] >= planned[:, None] - 1e-9) & (steps[None, :] <= planned[:, None] + skip + 1e-9)
+        found = ok.any(axis=1)
+        depth = steps[np.argmax(ok, axis=1)]
+        out[i, found] = depth[found]
+        planned = np.where(found, depth, planned) + gap
+    return out
+
+
 def road_belt(env: Env, p: Params) -> Candidates:
     """Dense staggered rows along the parts of the lot edge within ``max_road_distance_m`` of a road
-    (noise belts); with ``taper``, the deeper rows only where the road is nearer (deepest nearest)."""
+    (noise belts), each row carried past the paths it meets (:func:`_belt_depths`); with ``taper``,
+    the deeper rows only where the road is nearer (deepest nearest)."""
     roads = [g for g, _ in env.ctx.roads]
     if not roads:
         return _concat(env, [], 1.0)
@@ -591,18 +624,18 @@ def road_belt(env: Env, p: Params) -> Candidates:
     road_m = shapely.distance(road_union, shapely.points(base))
     max_m = float(p.get("max_road_distance_m", 30.0))
     tangent = np.column_stack([inward[:, 1], -inward[:, 0]])
-    parts = []
     rows = len(p["row_classes"])
+    lines = [base + (0.5 * spacing if i % 2 else 0.0) * tangent for i in range(rows)]  # staggered rows
+    depths = _belt_depths(env, lines, inward, p)
+    parts = []
     for i, row_class in enumerate(p["row_classes"]):
-        depth = float(p.get("first_row_m", 3.0)) + i * float(p["row_gap_m"])
-        shift = 0.5 * spacing if i % 2 else 0.0  # staggered rows
-        pts = base + inward * depth + shift * tangent
         # tapered: row i only where the road is within max·(rows − i)/rows, so the belt is deepest
         # where the road is nearest
         reach_m = max_m * (rows - i) / rows if p.get("taper", False) else max_m
-        sel = pts[road_m <= reach_m]
+        sel = (road_m <= reach_m) & ~np.isnan(depths[i])
+        pts = lines[i][sel] + inward[sel] * depths[i][sel, None]
         parts.append(
-            (sel, np.full(len(sel), PLANT_CLASSES.index(row_class)), np.full(len(sel), env.groups(1)[0]))
+            (pts, np.full(len(pts), PLANT_CLASSES.index(row_class)), np.full(len(pts), env.groups(1)[0]))
         )
     return _concat(env, parts, float(p.get("touch", 0.85)))
 
