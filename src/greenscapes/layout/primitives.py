@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import shapely
+from scipy.ndimage import binary_opening, label
 
 from greenscapes.layout.context import SiteContext, straight_runs
 from greenscapes.layout.instances import PLAN_SYMBOL_SCALE
@@ -518,6 +519,36 @@ def grid_groves(env: Env, p: Params) -> Candidates:
     return _concat(env, parts, float(p.get("touch", 1.0)))
 
 
+def bosquets(env: Env, p: Params) -> Candidates:
+    """Bosquets filling the compartments the path net leaves, the main vista kept open.
+
+    Trees stand on a rectangular lattice of the axis frame: at the multiples of ``spacing_m`` along
+    the axis (in step with the allées of :func:`axis_rows`) and on rows at t = ±(``axis_clear_m`` +
+    j·``row_spacing_m``), j = 0, 1, …, so that a band of 2·``axis_clear_m`` along the main axis stays
+    open and the rows mirror each other about it. A lattice point is kept when it lies at least
+    ``min_depth_m`` inside the planting mask and in a run of at least ``min_row`` such points along
+    its row (a grove is rows of trees, not single trees in the corners of a lawn). The points are
+    grouped by compartment (a 4-connected component of the planting mask): one grove, of one class
+    from the layer's ``mix``, per compartment; the placer then keeps the trees whose crowns fit (a
+    grove takes the shape of its compartment), and ``min_run`` drops the groves left too small.
+    """
+    theta = env.angle(p)
+    s0, s1, t0, t1 = env.lot_extent(theta)
+    spacing, across = float(p["spacing_m"]), float(p["row_spacing_m"])
+    clear = float(p.get("axis_clear_m", 0.0))
+    t = clear + across * np.arange(max(math.floor((max(-t0, t1) - clear) / across) + 1, 0))
+    t = np.concatenate([t, -t[t > 0]])  # the rows on both sides of the axis
+    ss, tt = np.meshgrid(spacing * np.arange(math.ceil(s0 / spacing), math.floor(s1 / spacing) + 1), t)
+    xy = env.from_frame(np.column_stack([ss.ravel(), tt.ravel()]), theta)
+    deep = env.ctx.plantable(xy) & (env.ctx.depth_at(xy) >= float(p.get("min_depth_m", 0.0)))
+    row = np.ones((1, int(p.get("min_row", 1))), dtype=bool)
+    xy = xy[binary_opening(deep.reshape(ss.shape), structure=row).ravel()]  # runs of ≥ min_row
+    compartments, n = label(env.ctx.planting)
+    compartment = env.ctx.grid.lookup(compartments, xy, 0)
+    groups, cls = env.groups(n + 1), env.classes(p, n + 1)
+    return _build(env, xy, cls[compartment], groups[compartment], float(p.get("touch", 1.0)))
+
+
 def poisson(env: Env, p: Params) -> Candidates:
     """Variable-radius Poisson-disk sampling by dart throwing (Niese et al. 2022 semi-random).
 
@@ -548,9 +579,42 @@ def clustered(env: Env, p: Params) -> Candidates:
     return _concat(env, parts, float(p.get("touch", 0.85)))
 
 
+#: Step [m] at which :func:`_belt_depths` looks inward for the lawn beyond a path.
+BELT_STEP_M = 0.5
+
+
+def _belt_depths(env: Env, lines: list[np.ndarray], inward: np.ndarray, p: Params) -> np.ndarray:
+    """(rows, n) depths [m] inside the lot edge of a belt's rows at n points of the edge, NaN where a
+    row is left out there. ``lines[i]`` (n, 2) is row i's line along the edge (its points at depth 0).
+
+    Row i is planned at ``first_row_m`` + i·``row_gap_m``; where that falls off the lawn (on a path
+    along the edge, say), the row moves inward to the first depth, in :data:`BELT_STEP_M` steps and at
+    most ``skip_m`` further, that lies at least ``min_depth_m`` inside the planting mask, and the rows
+    behind it move in with it, keeping their gaps: the belt continues beyond the path instead of
+    ending at it. A row that finds no such depth is left out at that point; the next row starts from
+    where the row was planned."""
+    first, gap = float(p.get("first_row_m", 3.0)), float(p["row_gap_m"])
+    skip, min_depth = float(p.get("skip_m", 0.0)), float(p.get("min_depth_m", 0.0))
+    rows, n = len(lines), len(inward)
+    steps = BELT_STEP_M * np.arange(math.ceil((first + (rows - 1) * gap + rows * skip) / BELT_STEP_M) + 1)
+    out = np.full((rows, n), np.nan)
+    planned = np.full(n, first)
+    for i, line in enumerate(lines):
+        pts = line[:, None, :] + inward[:, None, :] * steps[None, :, None]
+        flat = pts.reshape(-1, 2)
+        ok = (env.ctx.plantable(flat) & (env.ctx.depth_at(flat) >= min_depth)).reshape(n, len(steps))
+        ok &= (steps[None, :] >= planned[:, None] - 1e-9) & (steps[None, :] <= planned[:, None] + skip + 1e-9)
+        found = ok.any(axis=1)
+        depth = steps[np.argmax(ok, axis=1)]
+        out[i, found] = depth[found]
+        planned = np.where(found, depth, planned) + gap
+    return out
+
+
 def road_belt(env: Env, p: Params) -> Candidates:
     """Dense staggered rows along the parts of the lot edge within ``max_road_distance_m`` of a road
-    (noise belts); with ``taper``, the deeper rows only where the road is nearer (deepest nearest)."""
+    (noise belts), each row carried past the paths it meets (:func:`_belt_depths`); with ``taper``,
+    the deeper rows only where the road is nearer (deepest nearest)."""
     roads = [g for g, _ in env.ctx.roads]
     if not roads:
         return _concat(env, [], 1.0)
@@ -560,18 +624,18 @@ def road_belt(env: Env, p: Params) -> Candidates:
     road_m = shapely.distance(road_union, shapely.points(base))
     max_m = float(p.get("max_road_distance_m", 30.0))
     tangent = np.column_stack([inward[:, 1], -inward[:, 0]])
-    parts = []
     rows = len(p["row_classes"])
+    lines = [base + (0.5 * spacing if i % 2 else 0.0) * tangent for i in range(rows)]  # staggered rows
+    depths = _belt_depths(env, lines, inward, p)
+    parts = []
     for i, row_class in enumerate(p["row_classes"]):
-        depth = float(p.get("first_row_m", 3.0)) + i * float(p["row_gap_m"])
-        shift = 0.5 * spacing if i % 2 else 0.0  # staggered rows
-        pts = base + inward * depth + shift * tangent
         # tapered: row i only where the road is within max·(rows − i)/rows, so the belt is deepest
         # where the road is nearest
         reach_m = max_m * (rows - i) / rows if p.get("taper", False) else max_m
-        sel = pts[road_m <= reach_m]
+        sel = (road_m <= reach_m) & ~np.isnan(depths[i])
+        pts = lines[i][sel] + inward[sel] * depths[i][sel, None]
         parts.append(
-            (sel, np.full(len(sel), PLANT_CLASSES.index(row_class)), np.full(len(sel), env.groups(1)[0]))
+            (pts, np.full(len(pts), PLANT_CLASSES.index(row_class)), np.full(len(pts), env.groups(1)[0]))
         )
     return _concat(env, parts, float(p.get("touch", 0.85)))
 
@@ -692,6 +756,7 @@ GENERATORS: Mapping[str, Callable[[Env, Params], Candidates]] = {
     "perimeter_belt": perimeter_belt,
     "solitaires": solitaires,
     "grid_groves": grid_groves,
+    "bosquets": bosquets,
     "poisson": poisson,
     "clustered": clustered,
     "road_belt": road_belt,
