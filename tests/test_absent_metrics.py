@@ -195,7 +195,8 @@ def test_design_without_a_road_names_the_acoustic_term_or_designs_without_it(
 def test_a_batch_lot_is_designed_without_the_terms_it_cannot_compute(tmp_path: Path) -> None:
     """A batch's task (``run_lot``, refinement on) on the lot without paths or road: done, the two
     terms weighted 0 and named in metrics.json and in the row's reason; its cost is the remaining
-    terms' (cost = Σ over the weighted terms left + regulariser, finite) and refined ≤ prior."""
+    terms' (cost = Σ over the weighted terms left + regulariser, finite) and refined ≤ prior; the
+    lot's report page says so."""
     from greenscapes.batch.task import DONE, BatchRequest, LotTask, run_lot
     from greenscapes.config import SiteConfig
     from greenscapes.optimize.objective import preset
@@ -220,3 +221,5 @@ def test_a_batch_lot_is_designed_without_the_terms_it_cannot_compute(tmp_path: P
     full = {t.name: t.weight for t in preset("targets").terms}
     assert weights == full | {"path_shade": 0.0, "acoustic": 0.0} and full["acoustic"] > 0
     assert math.isfinite(row["prior_cost"]) and row["refined_cost"] <= row["prior_cost"]
+    page = (tmp_path / "lot" / "report.html").read_text(encoding="utf-8")
+    assert "weighted 0 on this lot</b>: path_shade (path_shade: needs paths in the lot); acoustic" in page

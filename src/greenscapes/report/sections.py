@@ -74,6 +74,9 @@ def design_section(run: RunFolder) -> Section:
               f"feasible layout from generation {m['refined'].get('generation', '?')}")  # fmt: skip
     preset = (f"<b>{esc(objective.get('name'))}</b>: {esc(objective.get('summary', ''))} "
               f"<i>({esc(objective.get('source', ''))})</i>")  # fmt: skip
+    dropped = m.get("dropped_terms") or []  # a batch's lot without what some terms need
+    if dropped:
+        preset += f"; <b>weighted 0 on this lot</b>: {esc('; '.join(dropped))}"
     rows = [
         ("prompt", f'<span class="prompt">{esc(prompt)}</span>' if prompt else "— (no prompt)"),
         ("style", _style(run.proposal)),
