@@ -172,7 +172,7 @@ def test_design_without_a_road_names_the_acoustic_term_or_designs_without_it(
 ) -> None:
     """On a lot with neither paths nor a road, targets weighs two terms that cannot be computed:
     design names both in one line (exit 2, nothing written); most-biomass, which weighs neither,
-    designs it with the acoustic terms null."""
+    designs it with the acoustic terms null, and its report says why Fig. 4 is missing."""
     lot = [(25.0, 60.0), (25.002, 60.0), (25.002, 60.001), (25.0, 60.001)]
     site = _site(tmp_path / "site.geojson", lot, None)
     base = ["design", str(site), "--lot", "way/1", "--prompt", "a dense woodland", "--generations", "1",
@@ -190,6 +190,9 @@ def test_design_without_a_road_names_the_acoustic_term_or_designs_without_it(
         assert record[stage]["metrics"]["acoustic_db_mean"] is None
         assert record[stage]["terms"]["acoustic"] is None
     assert not (out / "prior" / "acoustic.png").exists() and (out / "prior" / "path_shade.png").exists()
+    assert "no acoustic slice: the acoustic terms cannot be computed on this lot" in (
+        (out / "report.html").read_text(encoding="utf-8")
+    )
 
 
 def test_a_batch_lot_is_designed_without_the_terms_it_cannot_compute(tmp_path: Path) -> None:

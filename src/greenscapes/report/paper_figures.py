@@ -72,12 +72,22 @@ def _trajectory(run: RunFolder) -> str:
     return picture_ + _moves_table(traj, shown, moved)
 
 
+def _acoustic(run: RunFolder) -> str:
+    """Fig. 4's pair, or why there is none: no acoustic metric for the prior (a lot without a road
+    for the noise source, or without a receiver 15 m from it) and no picture."""
+    prior = (run.metrics.get("prior") or {}).get("metrics") or {}
+    if run.file("prior/acoustic.png") is None and prior.get("acoustic_db_mean") is None:
+        return note("no acoustic slice: the acoustic terms cannot be computed on this lot (no road on the "
+                    "site for the noise source, or no receiver 15 m from it)")  # fmt: skip
+    return _side_by_side(run, "acoustic.png", "acoustic slice")
+
+
 def paper_figures(run: RunFolder) -> list[Section]:
     """Fig. 4–8 as sections."""
     specs = [
         ("fig4", "Fig. 4", "Fig. 4 · acoustic slice",
          "Excess attenuation of the road's noise in a vertical slice from the source across the lot.",
-         _side_by_side(run, "acoustic.png", "acoustic slice")),
+         _acoustic(run)),
         ("fig5", "Fig. 5", "Fig. 5 · path shade and biomass",
          "Shade on the paths over the sun hours of the day, and the plants' biomass.",
          _side_by_side(run, "path_shade.png", "path shade")),
