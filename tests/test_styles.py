@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import shapely
 from scipy.optimize import linear_sum_assignment
 
 from greenscapes.config import SiteConfig
@@ -205,3 +206,29 @@ def test_extraction_recovers_the_engines_instances(site: tuple[LoadedSite, SiteC
         tp, n_true, n_found = pooled[c]
         assert 2 * tp / (n_true + n_found) >= 0.95, (PLANT_CLASSES[c], pooled[c])
         assert np.median(errors[c]) <= 1.0
+
+
+def test_the_noise_belt_rows_are_carried_past_the_footway() -> None:
+    """On the demo, ringed by roads with a footway just inside the lot edge, the belt's rows planned
+    on the path move inward onto the lawn (``skip_m``): every belt candidate then stands at least
+    ``min_depth_m`` inside the planting, and the belt holds more rows' plants, deeper, than with
+    the rows left where they fall (``skip_m`` 0: a row on the path vanishes there)."""
+    from greenscapes.layout.primitives import Env, road_belt
+
+    loaded = load_site(None, None, SiteConfig())
+    ctx = loaded.context()
+    style = load_styles()["infrastructural"]
+    layer = next(lyr for lyr in style.layers if lyr.kind == "road_belt")
+    params = style.layer_params(layer)
+
+    def belt(p: dict) -> np.ndarray:
+        return road_belt(Env(ctx, style.sizes_m, np.random.default_rng(0)), p).xy
+
+    carried, fixed = belt(params), belt(params | {"skip_m": 0.0})
+    assert params["skip_m"] > 0 and params["min_depth_m"] > 0
+    assert ctx.plantable(carried).all()
+    assert (ctx.depth_at(carried) >= params["min_depth_m"] - 1e-9).all()
+    assert len(carried) > 1.3 * len(fixed)
+    lot_edge = shapely.boundary(ctx.lot)
+    depth = shapely.distance(lot_edge, shapely.points(carried))
+    assert np.quantile(depth, 0.9) > np.quantile(shapely.distance(lot_edge, shapely.points(fixed)), 0.9)
